@@ -1,0 +1,82 @@
+"""Panels: Properties › Physics for simulation settings, 3D View › Sidebar › DDG for actions."""
+
+from __future__ import annotations
+
+import bpy
+
+
+class DDG_PT_flow_physics(bpy.types.Panel):
+    bl_label = "DDG Curvature Flow"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "physics"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.object is not None and context.object.type == "MESH"
+
+    def draw_header(self, context):
+        self.layout.prop(context.object.ddg_flow, "enabled", text="")
+
+    def draw_header_preset(self, context):
+        self.layout.menu("DDG_MT_flow_presets", text="", icon="PRESET")
+
+    def draw(self, context):
+        obj = context.object
+        s = obj.ddg_flow
+        layout = self.layout
+        layout.use_property_split = True
+        layout.active = s.enabled
+        row = layout.row(align=True)
+        row.menu("DDG_MT_flow_presets", text=bpy.types.DDG_MT_flow_presets.bl_label)
+        row.operator("object.ddg_flow_preset_add", text="", icon="ADD")
+        row.operator("object.ddg_flow_preset_add", text="", icon="REMOVE").remove_active = True
+        col = layout.column()
+        col.prop(s, "step")
+        col.prop(s, "substeps")
+        col.prop(s, "preserve_volume")
+        col.prop_search(s, "pin_group", obj, "vertex_groups")
+        col.prop(s, "output")
+        col.label(text=f"Frames {context.scene.frame_start}–{context.scene.frame_end} (scene range)")
+        row = layout.row(align=True)
+        row.operator("object.ddg_curvature_flow_bake", icon="PHYSICS")
+        row.operator("object.ddg_curvature_flow_free", text="", icon="TRASH")
+
+
+class DDG_PT_sidebar_analysis(bpy.types.Panel):
+    bl_label = "Curvature Analysis"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "DDG"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator("object.ddg_curvature_analysis", icon="MOD_SMOOTH")
+        report = context.scene.ddg.last_report
+        if report:
+            box = layout.box()
+            for part in report.split(", "):
+                box.label(text=part)
+
+
+class DDG_PT_sidebar_bake(bpy.types.Panel):
+    bl_label = "Bake"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "DDG"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.object
+        if obj is not None and obj.type == "MESH":
+            col = layout.column(align=True)
+            col.prop(obj.ddg_flow, "enabled")
+            row = col.row(align=True)
+            row.operator("object.ddg_curvature_flow_bake", text="Bake Flow", icon="PHYSICS")
+            row.operator("object.ddg_curvature_flow_free", text="", icon="TRASH")
+        layout.separator()
+        layout.operator("scene.ddg_bake_all", icon="RENDER_ANIMATION")
+
+
+CLASSES = (DDG_PT_flow_physics, DDG_PT_sidebar_analysis, DDG_PT_sidebar_bake)

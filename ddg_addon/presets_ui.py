@@ -1,0 +1,40 @@
+"""Presets for simulation settings, as Blender's cloth has them.
+
+Shipped presets live in ``ddg_addon/presets/<kind>/``; presets the user saves
+go to Blender's user preset folder ``presets/ddg_physics/<kind>/``. The menu
+lists both.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+from bl_operators.presets import AddPresetBase
+
+SHIPPED = Path(__file__).resolve().parent / "presets"
+
+
+class DDG_MT_flow_presets(bpy.types.Menu):
+    bl_label = "Curvature Flow Presets"
+    preset_subdir = "ddg_physics/flow"
+    preset_operator = "script.execute_preset"
+
+    def draw(self, context):
+        dirs = [str(SHIPPED / "flow")] + bpy.utils.preset_paths(self.preset_subdir)
+        self.path_menu(dirs, self.preset_operator, props_default={"menu_idname": self.bl_idname},
+                       filter_ext=lambda ext: ext.lower() == ".py")
+
+
+class DDG_OT_flow_preset_add(AddPresetBase, bpy.types.Operator):
+    """Save or remove a curvature flow preset"""
+
+    bl_idname = "object.ddg_flow_preset_add"
+    bl_label = "Add Curvature Flow Preset"
+    preset_menu = "DDG_MT_flow_presets"
+    preset_subdir = "ddg_physics/flow"
+    preset_defines = ["obj = bpy.context.object"]
+    preset_values = ["obj.ddg_flow.step", "obj.ddg_flow.substeps", "obj.ddg_flow.preserve_volume"]
+
+
+CLASSES = (DDG_MT_flow_presets, DDG_OT_flow_preset_add)

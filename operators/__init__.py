@@ -1,0 +1,18 @@
+"""Thin Blender operators: gather inputs, call one solver entry point, write results back."""
+
+from . import bake_all, curvature, curvature_flow
+
+MODULES = (curvature, curvature_flow, bake_all)
+CLASSES = tuple(cls for m in MODULES for cls in m.CLASSES)
+
+
+def register():
+    for m in MODULES:
+        if hasattr(m, "register"):
+            m.register()
+
+
+def unregister():
+    for m in reversed(MODULES):
+        if hasattr(m, "unregister"):
+            m.unregister()

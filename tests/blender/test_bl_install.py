@@ -1,0 +1,78 @@
+"""The built zip installs like any extension, registers cleanly and unregisters without leftovers."""
+
+import sys
+from pathlib import Path
+
+import addon_utils
+import bpy
+import pytest
+
+from conftest import MODULE, USER_DIR
+
+
+def _operator_exists(idname):
+    group, name = idname.split(".")
+    try:
+        getattr(getattr(bpy.ops, group), name).get_rna_type()
+        return True
+    except KeyError:
+        return False
+
+
+OPERATORS = [
+    "object.ddg_curvature_analysis",
+    "object.ddg_curvature_flow_bake",
+    "object.ddg_curvature_flow_free",
+    "scene.ddg_bake_all",
+    "object.ddg_flow_preset_add",
+]
+PANELS = ["DDG_PT_flow_physics", "DDG_PT_sidebar_analysis", "DDG_PT_sidebar_bake", "DDG_MT_flow_presets"]
+
+
+def test_installed_from_zip_into_isolated_user_dir(addon):
+    mod = sys.modules[MODULE]
+    path = Path(mod.__file__).resolve()
+    assert USER_DIR.resolve() in path.parents, path  # not the source tree
+    assert (path.parent / "blender_manifest.toml").exists()
+    assert not (path.parent / "tests").exists() and not (path.parent / "benchmarks").exists()
+    # the bundled wheels were installed for this Python
+    site = USER_DIR / "extensions" / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    assert (site / "scipy").is_dir() and (site / "trimesh").is_dir()
+    assert not (site / "numpy").exists()  # Blender's own numpy is used
+
+
+def test_everything_registered(addon):
+    assert MODULE in bpy.context.preferences.addons
+    for op in OPERATORS:
+        assert _operator_exists(op), op
+    for cls in PANELS:
+        assert hasattr(bpy.types, cls), cls
+    assert "ddg_flow" in bpy.types.Object.bl_rna.properties
+    assert "ddg" in bpy.types.Scene.bl_rna.properties
+    prefs = bpy.context.preferences.addons[MODULE].preferences
+    assert prefs.modal_time_slice_ms == 33
+
+
+def test_unregister_leaves_nothing_and_enable_twice(scene):
+    addon_utils.disable(MODULE, default_set=True)
+    assert MODULE not in bpy.context.preferences.addons
+    for op in OPERATORS:
+        assert not _operator_exists(op), op
+    for cls in PANELS:
+        assert not hasattr(bpy.types, cls), cls
+    assert "ddg_flow" not in bpy.types.Object.bl_rna.properties
+    assert "ddg" not in bpy.types.Scene.bl_rna.properties
+    addon_utils.enable(MODULE, default_set=True)
+    addon_utils.enable(MODULE, default_set=True)  # enabling twice is harmless
+    assert MODULE in bpy.context.preferences.addons
+    assert all(_operator_exists(op) for op in OPERATORS)
+    bpy.ops.mesh.primitive_ico_sphere_add()
+    assert bpy.ops.object.ddg_curvature_analysis() == {"FINISHED"}
+
+
+def test_poll_messages(scene):
+    assert not bpy.ops.object.ddg_curvature_analysis.poll()
+    with pytest.raises(RuntimeError, match="Select a mesh or curve"):
+        bpy.ops.object.ddg_curvature_analysis()
+    bpy.ops.object.empty_add()
+    assert not bpy.ops.object.ddg_curvature_flow_bake.poll()

@@ -1,0 +1,111 @@
+"""Download the wheels the extension bundles, for every platform and Python it supports.
+
+    python tools/fetch_wheels.py            # fill ./wheels, check the manifest lists exactly them
+    python tools/fetch_wheels.py --write-manifest   # rewrite the manifest's wheels = [...] block
+
+Pins come from tools/extension_wheels.txt. Downloads are cached outside the
+repository in ``$DDG_CACHE`` (default ``~/.cache/ddg_physics``) under a folder
+keyed by the hash of the pin file, so a second run (and CI on a clean clone)
+downloads nothing. numpy is never bundled: Blender ships its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PINS = ROOT / "tools" / "extension_wheels.txt"
+MANIFEST = ROOT / "blender_manifest.toml"
+WHEELS = ROOT / "wheels"
+
+# Blender platform -> pip --platform tag (the oldest OS each Blender 4.5+ build runs on).
+PLATFORMS = {
+    "linux-x64": "manylinux_2_28_x86_64",
+    "windows-x64": "win_amd64",
+    "macos-arm64": "macosx_12_0_arm64",
+    "macos-x64": "macosx_11_0_x86_64",
+}
+# Blender 4.5–5.0 run Python 3.11, 5.1+ Python 3.13.
+PYTHONS = ["3.11", "3.13"]
+
+
+def cache_dir() -> Path:
+    base = Path(os.environ.get("DDG_CACHE", Path.home() / ".cache" / "ddg_physics"))
+    key = hashlib.sha256(PINS.read_bytes()).hexdigest()[:12]
+    return base / f"extension-wheels-{key}"
+
+
+def pins() -> list[str]:
+    return [ln.split("#")[0].strip() for ln in PINS.read_text().splitlines() if ln.split("#")[0].strip()]
+
+
+def download(dest: Path) -> None:
+    stamp = dest / ".complete"
+    if stamp.exists():
+        return
+    dest.mkdir(parents=True, exist_ok=True)
+    for plat, tag in PLATFORMS.items():
+        for py in PYTHONS:
+            cmd = [
+                sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
+                "--only-binary=:all:", "--no-deps", "--platform", tag, "--python-version", py,
+                "--implementation", "cp", "-d", str(dest), *pins(),
+            ]
+            print(f"fetch_wheels: {plat} cp{py.replace('.', '')}", flush=True)
+            subprocess.run(cmd, check=True)
+    stamp.write_text("ok\n")
+
+
+def manifest_wheels() -> list[str]:
+    text = MANIFEST.read_text()
+    block = re.search(r"^wheels\s*=\s*\[(.*?)\]", text, re.S | re.M)
+    return re.findall(r'"\./wheels/([^"]+)"', block.group(1)) if block else []
+
+
+def write_manifest(names: list[str]) -> None:
+    text = MANIFEST.read_text()
+    body = "".join(f'  "./wheels/{n}",\n' for n in names)
+    new = re.sub(r"^wheels\s*=\s*\[.*?\]", "wheels = [\n" + body + "]", text, count=1, flags=re.S | re.M)
+    MANIFEST.write_text(new)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--write-manifest", action="store_true", help="rewrite the manifest's wheel list")
+    args = ap.parse_args()
+    src = cache_dir()
+    download(src)
+    names = sorted(p.name for p in src.glob("*.whl"))
+    if any(n.startswith("numpy-") for n in names):
+        print("fetch_wheels: numpy must never be bundled", file=sys.stderr)
+        return 1
+    if WHEELS.exists():
+        shutil.rmtree(WHEELS)
+    WHEELS.mkdir()
+    for n in names:
+        try:
+            os.link(src / n, WHEELS / n)
+        except OSError:
+            shutil.copy2(src / n, WHEELS / n)
+    if args.write_manifest:
+        write_manifest(names)
+    listed = manifest_wheels()
+    if sorted(listed) != names:
+        print("fetch_wheels: blender_manifest.toml wheels differ from the pinned downloads;"
+              " run `python tools/fetch_wheels.py --write-manifest`", file=sys.stderr)
+        print("  manifest:  " + ", ".join(sorted(listed)), file=sys.stderr)
+        print("  downloads: " + ", ".join(names), file=sys.stderr)
+        return 1
+    print(f"fetch_wheels: {len(names)} wheels in {WHEELS}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
