@@ -19,9 +19,11 @@ def register():
         bpy.utils.register_class(cls)
     props.register_properties()
     operators.register()
+    panels.register_menus()
 
 
 def unregister():
+    panels.unregister_menus()
     operators.unregister()
     props.unregister_properties()
     for cls in reversed(_CLASSES):

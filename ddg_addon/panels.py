@@ -79,4 +79,36 @@ class DDG_PT_sidebar_bake(bpy.types.Panel):
         layout.operator("scene.ddg_bake_all", icon="RENDER_ANIMATION")
 
 
-CLASSES = (DDG_PT_flow_physics, DDG_PT_sidebar_analysis, DDG_PT_sidebar_bake)
+class DDG_MT_object(bpy.types.Menu):
+    """Object › DDG: the add-on's object-mode tools."""
+
+    bl_label = "DDG"
+    bl_idname = "DDG_MT_object"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator("object.ddg_curvature_analysis")
+        layout.separator()
+        layout.operator("object.ddg_curvature_flow_bake")
+        layout.operator("object.ddg_curvature_flow_free")
+        layout.operator("scene.ddg_bake_all")
+
+
+def _object_menu(self, context):
+    self.layout.separator()
+    self.layout.menu(DDG_MT_object.bl_idname)
+
+
+MENUS = ((bpy.types.VIEW3D_MT_object, _object_menu),)
+
+CLASSES = (DDG_PT_flow_physics, DDG_PT_sidebar_analysis, DDG_PT_sidebar_bake, DDG_MT_object)
+
+
+def register_menus():
+    for menu, fn in MENUS:
+        menu.append(fn)
+
+
+def unregister_menus():
+    for menu, fn in MENUS:
+        menu.remove(fn)

@@ -26,7 +26,7 @@ OPERATORS = [
     "scene.ddg_bake_all",
     "object.ddg_flow_preset_add",
 ]
-PANELS = ["DDG_PT_flow_physics", "DDG_PT_sidebar_analysis", "DDG_PT_sidebar_bake", "DDG_MT_flow_presets"]
+PANELS = ["DDG_PT_flow_physics", "DDG_PT_sidebar_analysis", "DDG_PT_sidebar_bake", "DDG_MT_flow_presets", "DDG_MT_object"]
 
 
 def test_installed_from_zip_into_isolated_user_dir(addon):
@@ -62,6 +62,7 @@ def test_unregister_leaves_nothing_and_enable_twice(scene):
         assert not hasattr(bpy.types, cls), cls
     assert "ddg_flow" not in bpy.types.Object.bl_rna.properties
     assert "ddg" not in bpy.types.Scene.bl_rna.properties
+    assert not any(getattr(f, "__module__", "").startswith(MODULE) for f in bpy.types.VIEW3D_MT_object._dyn_ui_initialize())
     addon_utils.enable(MODULE, default_set=True)
     addon_utils.enable(MODULE, default_set=True)  # enabling twice is harmless
     assert MODULE in bpy.context.preferences.addons
@@ -76,3 +77,21 @@ def test_poll_messages(scene):
         bpy.ops.object.ddg_curvature_analysis()
     bpy.ops.object.empty_add()
     assert not bpy.ops.object.ddg_curvature_flow_bake.poll()
+
+
+def test_bundled_scipy_matches_blender_numpy(addon):
+    import numpy
+    import scipy
+
+    major, minor, patch = (int(x) for x in numpy.__version__.split(".")[:3])
+    assert (1, 26, 4) <= (major, minor, patch) < (2, 7, 0), numpy.__version__  # scipy 1.17.1's requirement
+    assert scipy.__version__ == "1.17.1"
+
+
+def test_presets_apply(scene):
+    from pathlib import Path
+
+    bpy.ops.mesh.primitive_ico_sphere_add()
+    preset = Path(sys.modules[MODULE].__file__).parent / "ddg_addon" / "presets" / "flow" / "Strong.py"
+    bpy.ops.script.execute_preset(filepath=str(preset), menu_idname="DDG_MT_flow_presets")
+    assert bpy.context.object.ddg_flow.step == 5.0 and bpy.context.object.ddg_flow.substeps == 2
