@@ -237,16 +237,26 @@ def test_cli_bake_all_subprocess(scene, tmp_path):
     obj, _ = _noisy_sphere(scene, frames=3)
     obj.ddg_flow.enabled = True
     obj.ddg_flow.output = "SHAPE_KEYS"
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.render.resolution_x, scene.render.resolution_y = 32, 18
+    scene.render.filepath = str(tmp_path / "frame_")
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    scene.collection.objects.link(cam)
+    cam.location = (0, -6, 0)
+    cam.rotation_euler = (1.5708, 0, 0)
+    scene.camera = cam
     shot = tmp_path / "shot.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(shot))
     cli = Path(sys.modules["bl_ext.user_default.ddg_physics"].__file__).parent / "ddg_addon" / "cli.py"
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(USER_DIR))
     out = tmp_path / "baked.blend"
-    res = subprocess.run([sys.executable, str(cli), str(shot), "--bake-all", "--output", str(out)],
+    res = subprocess.run([sys.executable, str(cli), str(shot), "--bake-all", "--output", str(out), "--render"],
                          env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "Curvature Flow on Icosphere: ok" in res.stdout
     assert "DDG Curvature Flow: 3/3" in res.stdout  # line-based progress in the background
+    assert sorted(p.name for p in tmp_path.glob("frame_*.png")) == ["frame_0001.png", "frame_0002.png", "frame_0003.png"]
     bpy.ops.wm.open_mainfile(filepath=str(out))
     keys = bpy.data.objects["Icosphere"].data.shape_keys.key_blocks
     assert [k.name for k in keys] == ["Basis", "ddg_flow_0001", "ddg_flow_0002", "ddg_flow_0003"]
