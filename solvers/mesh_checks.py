@@ -15,6 +15,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .geometry import edge_topology, unique_rows
+
 __all__ = ["MeshError", "MeshReport", "validate_triangle_mesh", "edge_face_incidence"]
 
 
@@ -75,22 +77,11 @@ class MeshReport:
 
 
 def edge_face_incidence(faces: np.ndarray):
-    """Directed half-edges grouped by undirected edge.
+    """Directed half-edges grouped by undirected edge (see :func:`solvers.geometry.edge_topology`).
 
-    Returns
-    -------
-    edges : ``(e, 2)`` int sorted vertex pairs.
-    half_edge_edge : ``(3m,)`` int, the undirected edge of half-edge ``3 f + k``
-        (the half-edge of face ``f`` opposite corner ``k``, running from corner
-        ``k+1`` to ``k+2``).
-    counts : ``(e,)`` int number of faces using each edge.
+    Returns ``(edges (e, 2), half_edge_edge (3m,), counts (e,))``.
     """
-    faces = np.asarray(faces)
-    heads = faces[:, [1, 2, 0]].ravel()
-    tails = faces[:, [2, 0, 1]].ravel()
-    pairs = np.stack([np.minimum(heads, tails), np.maximum(heads, tails)], axis=1)
-    edges, inverse, counts = np.unique(pairs, axis=0, return_inverse=True, return_counts=True)
-    return edges, inverse.ravel(), counts
+    return edge_topology(faces)
 
 
 def validate_triangle_mesh(
@@ -149,9 +140,10 @@ def validate_triangle_mesh(
         scale = edge_len.mean() if np.isfinite(edge_len).all() else 1.0
         report.degenerate_faces = np.flatnonzero((area2 <= 2 * area_tolerance * scale**2) & ~repeated)
 
-    sorted_faces = np.sort(faces, axis=1)
-    _, first, counts_f = np.unique(sorted_faces, axis=0, return_index=True, return_counts=True)
+    _, face_class, counts_f = unique_rows(np.sort(faces, axis=1), n)
     if (counts_f > 1).any():
+        first = np.full(len(counts_f), m)
+        np.minimum.at(first, face_class, np.arange(m))
         dup_mask = np.ones(m, bool)
         dup_mask[first] = False
         report.duplicate_faces = np.flatnonzero(dup_mask)
@@ -201,6 +193,6 @@ def _nonmanifold_vertices(faces, n, he_edge, counts):
     graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
     n_comp, labels = connected_components(graph, directed=False)
     # Count distinct components per vertex.
-    pairs = np.unique(np.stack([corner_vertex, labels], axis=1), axis=0)
+    pairs, _, _ = unique_rows(np.stack([corner_vertex, labels], axis=1), max(n, n_comp))
     fans = np.bincount(pairs[:, 0], minlength=n)
     return np.flatnonzero(fans > 1)

@@ -34,8 +34,16 @@ def test_every_solver_module_imports_with_bpy_blocked():
 
 
 def test_solvers_use_only_relative_internal_imports():
+    import ast
+
+    forbidden = {"solvers", "bpy", "bmesh", "mathutils", "bl_ext", "bpy_extras", "addon_utils"}
     for path in (ROOT / "solvers").rglob("*.py"):
-        text = path.read_text()
-        assert "import bpy" not in text and "from bpy" not in text, path
-        assert "from solvers" not in text and "import solvers" not in text, path
-        assert "bl_ext.user_default" not in text, path
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module or ""]
+            else:
+                continue
+            bad = [n for n in names if n.split(".")[0] in forbidden]
+            assert not bad, f"{path}:{node.lineno} imports {bad} (solvers/ uses relative imports, never Blender)"
