@@ -224,7 +224,7 @@ class BakeOperatorMixin:
 
     def modal(self, context, event):
         job = self._job
-        if event.type == "ESC":
+        if event.type == "ESC" and event.value == "PRESS":
             job.request_cancel()
             job.cancelled = True
             return self._end_modal(context)
