@@ -1,0 +1,242 @@
+"""object.ddg_rod_bake / ddg_rod_clear on real Blender curves (discrete elastic rods, ch. 6)."""
+
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+
+def _poly_curve(name, points, cyclic=False, scene=None):
+    curve = bpy.data.curves.new(name, type="CURVE")
+    curve.dimensions = "3D"
+    sp = curve.splines.new("POLY")
+    pts = np.asarray(points, float)
+    sp.points.add(len(pts) - 1)
+    sp.points.foreach_set("co", np.column_stack([pts, np.ones(len(pts))]).astype(np.float32).ravel())
+    sp.use_cyclic_u = cyclic
+    obj = bpy.data.objects.new(name, curve)
+    (scene or bpy.context.scene).collection.objects.link(obj)
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    return obj
+
+
+def _key_names(obj):
+    return [kb.name for kb in obj.data.shape_keys.key_blocks] if obj.data.shape_keys else []
+
+
+def _key_points(obj, frame, attr="co"):
+    kb = obj.data.shape_keys.key_blocks[f"ddg_rod_{frame:04d}"]
+    width = 3 if attr == "co" else 1
+    out = np.empty(width * len(kb.data), np.float32)
+    kb.data.foreach_get(attr, out)
+    return out.reshape(len(kb.data), -1).squeeze().astype(float)
+
+
+def _evaluated_points(obj):
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = obj.evaluated_get(dg)
+    me = ev.to_mesh()
+    out = np.empty(3 * len(me.vertices), np.float32)
+    me.vertices.foreach_get("co", out)
+    ev.to_mesh_clear()
+    return out.reshape(-1, 3).astype(float)
+
+
+def test_defaults_describe_a_soft_rope(scene):
+    obj = _poly_curve("Rope", [(0, 0, 1), (1.5, 0, 1)])
+    s = obj.ddg_rod
+    assert s.radius == pytest.approx(0.005) and s.density == pytest.approx(1000.0)
+    assert s.youngs_modulus == pytest.approx(1e6) and s.vertex_count >= 16
+    assert s.clamp_start and not s.clamp_end and s.twist_turns == 0.0 and not s.enabled
+    op = bpy.types.OBJECT_OT_ddg_rod_bake
+    assert {"REGISTER", "UNDO"} <= set(op.bl_options)
+
+
+def test_rope_clamped_at_one_end_swings_down(scene):
+    """A 1.5 m two-point line is resampled to 32 vertices on a new POLY curve; its tip falls ~1.5 m."""
+    scene.frame_start, scene.frame_end = 1, 24
+    obj = _poly_curve("Rope", [(0, 0, 1), (1.5, 0, 1)])
+    obj.data.bevel_depth = 0.005
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    out = bpy.data.objects["Rope_ddg_rod"]
+    assert len(obj.data.splines[0].points) == 2 and obj.data.shape_keys is None  # the user's curve is untouched
+    assert obj.hide_viewport and obj.hide_render
+    assert len(out.data.splines) == 1 and len(out.data.splines[0].points) == 32
+    assert out.data.bevel_depth == pytest.approx(0.005)
+    assert _key_names(out) == ["Basis"] + [f"ddg_rod_{f:04d}" for f in range(1, 25)]
+    first = _key_points(out, 1)
+    assert np.allclose(first[[0, -1]], [(0, 0, 1), (1.5, 0, 1)], atol=1e-6)
+    tip_z = []
+    for f in range(1, 25):
+        p = _key_points(out, f)
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        assert np.allclose(seg, 1.5 / 31, rtol=1e-5), f  # inextensible (float32 keys)
+        assert np.allclose(p[:2], first[:2], atol=1e-7)  # clamped edge
+        tip_z.append(p[-1, 2])
+    assert min(tip_z) < 1.0 - 1.2  # swung down
+    assert tip_z[4] < tip_z[0] - 0.05  # falling from the start
+    out.data.bevel_depth = 0.0  # evaluate the bare polyline
+    scene.frame_set(12)
+    assert np.allclose(_evaluated_points(out), _key_points(out, 12), atol=1e-6)  # frame f shows key f
+
+
+def test_bake_on_the_object_itself_keeps_user_keys(scene):
+    scene.frame_start, scene.frame_end = 1, 4
+    pts = np.c_[np.linspace(0, 1, 16), np.zeros(16), np.zeros(16)]
+    obj = _poly_curve("Wire", pts)
+    obj.ddg_rod.vertex_count = 16
+    obj.location = (0, 0, 2)
+    bpy.context.view_layer.update()
+    obj.shape_key_add(name="Basis")
+    mine = obj.shape_key_add(name="mine")
+    mine.data[3].co = (9, 9, 9)
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    assert bpy.data.objects.get("Wire_ddg_rod") is None
+    assert _key_names(obj) == ["Basis", "mine"] + [f"ddg_rod_{f:04d}" for f in range(1, 5)]
+    assert tuple(obj.data.shape_keys.key_blocks["mine"].data[3].co) == (9, 9, 9)
+    # keys are local: the rest frame equals the spline's own points
+    assert np.allclose(_key_points(obj, 1), pts, atol=1e-6)
+    assert _key_points(obj, 4)[-1, 2] < -0.01  # gravity acts in world space
+    scene.frame_end = 3
+    bpy.ops.object.ddg_rod_bake()  # re-bake replaces only ddg_rod_ keys
+    assert _key_names(obj) == ["Basis", "mine"] + [f"ddg_rod_{f:04d}" for f in range(1, 4)]
+    bpy.ops.object.ddg_rod_clear()
+    assert _key_names(obj) == ["Basis", "mine"]
+
+
+def test_twist_turns_produce_tilt(scene):
+    """Both ends clamped, no gravity, 1 turn over the frame range: tilt 0 → 2π along the rod at the last frame."""
+    scene.frame_start, scene.frame_end = 1, 10
+    n = 20
+    obj = _poly_curve("Ribbon", np.c_[np.linspace(0, 1, n), np.zeros(n), np.zeros(n)])
+    s = obj.ddg_rod
+    s.vertex_count = n
+    s.clamp_end = True
+    s.use_gravity = False
+    s.twist_turns = 1.0
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    tilt = _key_points(obj, 10, "tilt")
+    assert tilt[0] == pytest.approx(0.0, abs=1e-6) and tilt[-1] == pytest.approx(2 * math.pi, abs=1e-5)
+    assert np.all(np.diff(tilt) > 0)
+    assert np.allclose(np.diff(tilt)[1:-1], np.diff(tilt)[1], rtol=1e-4)  # uniform twist (eq. 5)
+    assert _key_points(obj, 5, "tilt")[-1] == pytest.approx(2 * math.pi * 4 / 9, abs=1e-5)  # linear ramp
+    # keyframed turns override the ramp
+    s.keyframe_insert("twist_turns", frame=1)
+    s.twist_turns = 0.5
+    s.keyframe_insert("twist_turns", frame=3)
+    bpy.ops.object.ddg_rod_bake()
+    assert _key_points(obj, 10, "tilt")[-1] == pytest.approx(math.pi, abs=1e-5)
+
+
+def test_bad_input_reports_and_changes_nothing(scene):
+    obj = _poly_curve("Dot", [(0, 0, 0)])
+    before = set(bpy.data.objects.keys())
+    with pytest.raises(RuntimeError, match="1 point; a rod needs at least 2"):
+        bpy.ops.object.ddg_rod_bake()
+    assert set(bpy.data.objects.keys()) == before and obj.data.shape_keys is None
+    assert not obj.hide_viewport
+    ring = _poly_curve("Pair", [(0, 0, 0), (1, 0, 0)], cyclic=True)
+    with pytest.raises(RuntimeError, match="cyclic rod needs at least 3"):
+        bpy.ops.object.ddg_rod_bake()
+    assert ring.data.shape_keys is None
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.context.view_layer.objects.active = None
+    assert not bpy.ops.object.ddg_rod_bake.poll()
+
+
+def test_bake_all_and_clear(scene):
+    scene.frame_start, scene.frame_end = 1, 3
+    obj = _poly_curve("Hair", [(0, 0, 0), (0.2, 0, 0.1), (0.4, 0, 0.1)])
+    obj.ddg_rod.enabled = True
+    obj.ddg_rod.vertex_count = 8
+    bpy.ops.object.select_all(action="DESELECT")
+    assert bpy.ops.scene.ddg_bake_all() == {"FINISHED"}
+    out = bpy.data.objects["Hair_ddg_rod"]
+    assert _key_names(out)[-1] == "ddg_rod_0003"
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.ddg_rod_clear() == {"FINISHED"}
+    assert bpy.data.objects.get("Hair_ddg_rod") is None and not obj.hide_viewport
+
+
+def test_ring_from_a_bezier_circle_stays_a_ring(scene):
+    scene.frame_start, scene.frame_end = 1, 3
+    bpy.ops.curve.primitive_bezier_circle_add(radius=0.3, location=(0, 0, 1))
+    obj = bpy.context.object
+    obj.ddg_rod.vertex_count = 24
+    obj.ddg_rod.use_gravity = False
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    out = bpy.data.objects[obj.name + "_ddg_rod"]
+    sp = out.data.splines[0]
+    assert sp.use_cyclic_u and len(sp.points) == 24
+    p1, p3 = _key_points(out, 1), _key_points(out, 3)
+    assert np.abs(p3 - p1).max() < 1e-3  # a (nearly) circular naturally straight ring is an equilibrium
+    assert np.allclose(np.linalg.norm(p1[:, :2], axis=1), 0.3, rtol=1e-3) and np.allclose(p1[:, 2], 1.0)
+    assert len(obj.data.splines[0].bezier_points) == 4  # the Bézier original is untouched
+
+
+def test_collisions_keep_a_falling_rope_on_a_bar(scene):
+    """Two curves baked together with Collisions on: the rope stays on top of the clamped bar."""
+    scene.frame_start, scene.frame_end = 1, 12
+    u = np.linspace(-0.5, 0.5, 21)
+    bar = _poly_curve("Bar", np.c_[u, 0 * u, 0.03 * np.cos(np.pi * u)])
+    rope = _poly_curve("Rope", np.c_[0 * u, u, 0.08 + 0 * u])
+    for obj, stiff in ((bar, 1e9), (rope, 1e6)):
+        s = obj.ddg_rod
+        s.vertex_count = 21
+        s.youngs_modulus = stiff
+        s.self_collision = True
+        s.clamp_start = s.clamp_end = obj is bar
+    bar.select_set(True)
+    bpy.context.view_layer.objects.active = rope
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    b, r = _key_points(bar, 12), _key_points(rope, 12)
+    assert r[:, 2].min() < -0.05  # the rope's ends fall
+    assert r[10, 2] > b[10, 2] + 0.008  # its middle rests on the bar (radii 5 mm + 5 mm)
+
+
+def test_hair_curves_object_bakes_onto_a_poly_copy(scene):
+    """A Curves (hair) object: every strand is a rod clamped at its root; keys on <name>_ddg_rod."""
+    scene.frame_start, scene.frame_end = 1, 6
+    data = bpy.data.hair_curves.new("Fur")
+    data.add_curves([4, 6, 5])
+    pts = np.vstack([np.c_[np.linspace(0, 0.1, size), np.full(size, 0.05 * k), np.zeros(size)]
+                     for k, size in enumerate([4, 6, 5])])  # horizontal strands, roots at x = 0
+    data.position_data.foreach_set("vector", pts.astype(np.float32).ravel())
+    obj = bpy.data.objects.new("Fur", data)
+    scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    obj.ddg_rod.vertex_count = 12
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    out = bpy.data.objects["Fur_ddg_rod"]
+    assert len(out.data.splines) == 3 and all(len(sp.points) == 12 for sp in out.data.splines)
+    assert out.data.bevel_depth == pytest.approx(obj.ddg_rod.radius)
+    p1, p6 = _key_points(out, 1), _key_points(out, 6)
+    roots = [0, 12, 24]
+    assert np.allclose(p6[roots], p1[roots], atol=1e-7)  # clamped roots
+    assert np.allclose(p1[[11, 23, 35], 0], 0.1, atol=1e-6) and np.all(p6[[11, 23, 35], 2] < -1e-3)  # tips droop
+    assert obj.hide_viewport
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.ddg_rod_clear() == {"FINISHED"}
+    assert bpy.data.objects.get("Fur_ddg_rod") is None and not obj.hide_viewport
+
+
+def test_rope_lands_on_a_collision_object(scene):
+    scene.frame_start, scene.frame_end = 1, 24
+    bpy.ops.mesh.primitive_plane_add(size=4, location=(0, 0, 0))
+    plane = bpy.context.object
+    plane.modifiers.new("Collision", "COLLISION")
+    plane.collision.thickness_outer = 0.001
+    n = 16
+    rope = _poly_curve("Rope", np.c_[np.linspace(-0.4, 0.4, n), np.zeros(n), np.full(n, 0.1)])
+    s = rope.ddg_rod
+    s.vertex_count = n
+    s.clamp_start = False
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    z = _key_points(rope, 24)[:, 2]
+    assert z.min() > 0.005 + 0.001 - 1e-5  # rod radius + outer thickness above the plane
+    assert z.max() < 0.02  # it fell 0.1 m and lies on the plane

@@ -1,0 +1,86 @@
+"""Rod contact: segment closest points and a rope draped over a clamped bar (ch. 6 §9.2)."""
+
+import numpy as np
+
+from solvers.rods import RodModel, RodSimulation, RodTopology
+from solvers.rods.contact import contact_candidates, segment_closest_points
+
+
+def _capsule_distances(topo, x, pairs):
+    a, b = pairs
+    ta, ha, tb, hb = topo.edge_tail[a], topo.edge_head[a], topo.edge_tail[b], topo.edge_head[b]
+    s, t = segment_closest_points(x[ta], x[ha], x[tb], x[hb])
+    P = x[ta] + s[:, None] * (x[ha] - x[ta])
+    Q = x[tb] + t[:, None] * (x[hb] - x[tb])
+    return np.linalg.norm(P - Q, axis=1)
+
+
+def test_segment_closest_points_match_brute_force():
+    rng = np.random.default_rng(0)
+    p0, p1, q0, q1 = (rng.standard_normal((60, 3)) for _ in range(4))
+    p1[:5] = p0[:5] + 1e-3 * (q1[:5] - q0[:5])  # nearly parallel pairs
+    s, t = segment_closest_points(p0, p1, q0, q1)
+    assert np.all((0 <= s) & (s <= 1) & (0 <= t) & (t <= 1))
+    g = np.linspace(0, 1, 201)
+    S, T = (a.ravel() for a in np.meshgrid(g, g))
+    for k in range(60):
+        d = np.linalg.norm(p0[k] + S[:, None] * (p1[k] - p0[k]) - q0[k] - T[:, None] * (q1[k] - q0[k]), axis=1).min()
+        mine = np.linalg.norm(p0[k] + s[k] * (p1[k] - p0[k]) - q0[k] - t[k] * (q1[k] - q0[k]))
+        assert mine <= d + 1e-12
+
+
+def test_rope_drapes_over_a_clamped_bar_without_passing_through():
+    n = 21
+    u = np.linspace(-0.5, 0.5, n)
+    bar = np.c_[u, 0 * u, 0.03 * np.cos(np.pi * u)]  # slightly arched: clamped ends are not taut
+    rope = np.c_[0 * u, u, 0.08 + 0 * u]
+    topo = RodTopology.from_counts([n, n])
+    model = RodModel(topo, np.vstack([bar, rope]), bending_stiffness=[1e-2, 1e-4], twist_stiffness=1e-4,
+                     linear_density=0.05, naturally_straight=True)
+    r = 0.005
+    sim = RodSimulation(model, clamp_start=[True, False], clamp_end=[True, False], gravity=(0, 0, -9.81),
+                        dt=1 / 480, contact_radius=r, drag=0.01)
+    closest = np.inf
+    for k in range(240):
+        sim.advance()
+        if k % 10 == 9:
+            pairs = contact_candidates(topo, sim.x, sim.contact_radius, sim.contact_exclude)
+            a, b = pairs
+            cross = topo.edge_rod[a] != topo.edge_rod[b]
+            if cross.any():
+                closest = min(closest, _capsule_distances(topo, sim.x, (a[cross], b[cross])).min())
+    assert closest > 0.85 * 2 * r  # capsules overlap by less than 15 % of their thickness
+    assert sim.x[n:, 2].min() < -0.15  # the rope's ends fell …
+    mid = sim.x[n + n // 2]
+    assert mid[2] > sim.x[n // 2, 2]  # … while its middle rests on top of the bar
+    assert sim.last_strain < 1e-8
+
+
+def test_closest_points_on_triangles_match_brute_force():
+    from solvers.rods.contact import closest_points_on_triangles
+
+    rng = np.random.default_rng(1)
+    a, b, c, p = (rng.standard_normal((80, 3)) for _ in range(4))
+    q = closest_points_on_triangles(p, a, b, c)
+    u, v = (g.ravel() for g in np.meshgrid(np.linspace(0, 1, 151), np.linspace(0, 1, 151)))
+    inside = u + v <= 1
+    u, v = u[inside], v[inside]
+    for k in range(80):
+        pts = a[k] + u[:, None] * (b[k] - a[k]) + v[:, None] * (c[k] - a[k])
+        assert np.linalg.norm(q[k] - p[k]) <= np.linalg.norm(pts - p[k], axis=1).min() + 1e-12
+
+
+def test_rope_lands_on_a_collider_mesh():
+    from solvers.rods import MeshColliders
+
+    ground = MeshColliders([[-2, -2, 0], [2, -2, 0], [2, 2, 0], [-2, 2, 0]], [[0, 1, 2], [0, 2, 3]])
+    n = 16
+    rest = np.c_[np.linspace(-0.4, 0.4, n), np.zeros(n), np.full(n, 0.05)]
+    model = RodModel(RodTopology.from_counts([n]), rest, bending_stiffness=1e-4, twist_stiffness=1e-4,
+                     linear_density=0.05, naturally_straight=True)
+    sim = RodSimulation(model, gravity=(0, 0, -9.81), dt=1 / 480, colliders=ground, collider_radius=0.004, drag=0.05)
+    for _ in range(240):
+        sim.advance()
+    assert sim.x[:, 2].min() > 0.004 - 1e-9  # on the ground, radius above it
+    assert np.abs(sim.x[:, 2] - 0.004).max() < 1e-3 and np.abs(sim.v).max() < 0.05  # resting
+    assert sim.last_strain < 1e-8
