@@ -24,7 +24,8 @@ from typing import Callable, Iterator
 
 import bpy
 
-__all__ = ["BakeError", "BakeJob", "Progress", "BakeOperatorMixin", "add_frame_listener", "remove_frame_listener"]
+__all__ = ["BakeError", "BakeJob", "Progress", "BakeOperatorMixin", "add_frame_listener", "remove_frame_listener",
+           "notify_frame_listeners", "bake_all", "scene_frames"]
 
 _listeners: list[Callable] = []
 
@@ -38,6 +39,12 @@ def add_frame_listener(fn: Callable) -> None:
 def remove_frame_listener(fn: Callable) -> None:
     if fn in _listeners:
         _listeners.remove(fn)
+
+
+def notify_frame_listeners(job, frame) -> None:
+    """Tell every listener that ``job`` finished ``frame`` (custom jobs call this after each unit)."""
+    for fn in list(_listeners):
+        fn(job, frame)
 
 
 class BakeError(Exception):
@@ -134,8 +141,7 @@ class BakeJob:
             return False
         self.writer.write(frame, data)
         self.done += 1
-        for fn in list(_listeners):
-            fn(self, frame)
+        notify_frame_listeners(self, frame)
         if self._cancel_requested:
             self.cancelled = True
             return False

@@ -79,6 +79,25 @@ class DDG_PT_sidebar_bake(bpy.types.Panel):
         layout.operator("scene.ddg_bake_all", icon="RENDER_ANIMATION")
 
 
+class DDG_PT_sidebar_willmore(bpy.types.Panel):
+    bl_label = "Willmore Fairing"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "DDG"
+
+    def draw(self, context):
+        layout = self.layout
+        col = layout.column(align=True)
+        if context.mode == "EDIT_MESH":
+            col.operator("object.ddg_willmore_fair", text="Fair Selection", icon="MOD_SMOOTH")
+            col.label(text="Unselected vertices stay fixed")
+        else:
+            row = col.row(align=True)
+            row.operator("object.ddg_willmore_fair", icon="MOD_SMOOTH")
+            row.operator("object.ddg_willmore_clear", text="", icon="TRASH")
+        col.label(text="Options: Adjust Last Operation (F9)")
+
+
 class DDG_MT_object(bpy.types.Menu):
     """Object › DDG: the add-on's object-mode tools."""
 
@@ -88,6 +107,8 @@ class DDG_MT_object(bpy.types.Menu):
     def draw(self, context):
         layout = self.layout
         layout.operator("object.ddg_curvature_analysis")
+        layout.operator("object.ddg_willmore_fair")
+        layout.operator("object.ddg_willmore_clear")
         layout.separator()
         layout.operator("object.ddg_curvature_flow_bake")
         layout.operator("object.ddg_curvature_flow_free")
@@ -99,9 +120,14 @@ def _object_menu(self, context):
     self.layout.menu(DDG_MT_object.bl_idname)
 
 
-MENUS = ((bpy.types.VIEW3D_MT_object, _object_menu),)
+def _edit_mesh_menu(self, context):
+    self.layout.separator()
+    self.layout.operator("object.ddg_willmore_fair", text="Willmore Fairing (Selection)")
 
-CLASSES = (DDG_PT_flow_physics, DDG_PT_sidebar_analysis, DDG_PT_sidebar_bake, DDG_MT_object)
+
+MENUS = ((bpy.types.VIEW3D_MT_object, _object_menu), (bpy.types.VIEW3D_MT_edit_mesh, _edit_mesh_menu))
+
+CLASSES = (DDG_PT_flow_physics, DDG_PT_sidebar_analysis, DDG_PT_sidebar_bake, DDG_PT_sidebar_willmore, DDG_MT_object)
 
 
 def register_menus():

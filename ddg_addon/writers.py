@@ -34,6 +34,7 @@ __all__ = [
     "CurveShapeKeyWriter",
     "cache_directory",
     "frame_time",
+    "write_shape_key",
 ]
 
 OUTPUT_ITEMS = [
@@ -95,28 +96,38 @@ class ShapeKeyWriter:
     """Write one shape key per baked frame, keyframed 0 → 1 → 0 so frame f shows key f.
 
     ``prefix`` is the add-on-owned name prefix (``"ddg_shell_"``); keys are
-    named by absolute frame (``ddg_shell_0001``). On creation, existing keys
-    with this prefix are removed (re-bake) and the user's keys are kept; a
-    ``Basis`` key is created from the current mesh if the mesh has none.
-    Positions are local (object space), ``(n, 3)``.
+    named by absolute frame (``ddg_shell_0001``). When the first frame is
+    written, the previous bake is removed — keys with this prefix, plus
+    whatever ``cleanup()`` removes (e.g. a cache modifier) — and the user's keys
+    are kept; so a bake cancelled before its first frame leaves the old one
+    intact. A ``Basis`` key is created from the current mesh if the mesh has
+    none. Positions are local (object space), ``(n, 3)``.
     """
 
-    def __init__(self, obj, prefix: str):
+    def __init__(self, obj, prefix: str, cleanup=None):
         if obj.type not in {"MESH", "CURVE"}:
             raise ValueError("shape keys need a mesh or curve object")
         self.obj = obj
         self.prefix = prefix
         self.frames: list[int] = []
-        remove_shape_keys(obj, prefix)
-        if obj.data.shape_keys is None:
-            obj.shape_key_add(name="Basis", from_mix=False)
-        self.key = obj.data.shape_keys
+        self._cleanup = cleanup
+        self.key = None
+
+    def _prepare(self):
+        if self._cleanup is not None:
+            self._cleanup()
+        remove_shape_keys(self.obj, self.prefix)
+        if self.obj.data.shape_keys is None:
+            self.obj.shape_key_add(name="Basis", from_mix=False)
+        self.key = self.obj.data.shape_keys
         self.key.use_relative = True
 
     def _points(self, kb):
         return kb.data
 
     def write(self, frame: int, positions: np.ndarray) -> None:
+        if self.key is None:
+            self._prepare()
         kb = self.obj.shape_key_add(name=f"{self.prefix}{frame:04d}", from_mix=False)
         flat = np.ascontiguousarray(positions, dtype=np.float32).ravel()
         data = self._points(kb)
@@ -129,7 +140,7 @@ class ShapeKeyWriter:
     def finish(self) -> list[int]:
         """Keyframe the written keys; returns the frames written."""
         frames = sorted(self.frames)
-        if not frames:
+        if not frames or self.key is None:
             return frames
         for f in frames:
             kb = self.key.key_blocks[f"{self.prefix}{f:04d}"]
@@ -198,9 +209,11 @@ class PC2CacheWriter:
     of the file is the scene frame it was baked at.
     """
 
-    def __init__(self, obj, solver: str, n_points: int, start_frame: int, package: str | None = None):
+    def __init__(self, obj, solver: str, n_points: int, start_frame: int, package: str | None = None,
+                 cleanup=None):
         from ..solvers.pc2 import PC2Writer
 
+        self._cleanup = cleanup
         self.obj = obj
         self.solver = solver
         folder, self.warning = cache_directory(package)
@@ -210,6 +223,8 @@ class PC2CacheWriter:
         self.frames: list[int] = []
 
     def write(self, frame: int, positions: np.ndarray) -> None:
+        if not self.frames and self._cleanup is not None:
+            self._cleanup()  # remove the previous bake only once there is a new frame
         self._writer.write(positions)
         self.frames.append(int(frame))
 
@@ -347,3 +362,31 @@ def write_curve_object(name: str, polylines, *, collection=None, radius=None, ti
             sp.points.foreach_set("tilt", np.asarray(tilt[i], np.float32))
         sp.use_cyclic_u = bool(closed)
     return obj
+
+
+# --- one named shape key (Willmore fairing) ----------------------------------------------
+
+
+def write_shape_key(obj, name: str, positions: np.ndarray, value: float = 1.0):
+    """Create or refill the shape key ``name`` with absolute positions ``(n, 3)`` (object space).
+
+    The key is relative to the reference key (a ``Basis`` is created from the
+    current mesh if the mesh has no keys) and gets ``value``; other keys are
+    untouched. Returns the key block. Object Mode only (Edit Mode would
+    overwrite it on exit).
+    """
+    if obj.data.shape_keys is None:
+        obj.shape_key_add(name="Basis", from_mix=False)
+    key = obj.data.shape_keys
+    kb = key.key_blocks.get(name)
+    if kb is None:
+        kb = obj.shape_key_add(name=name, from_mix=False)
+    flat = np.ascontiguousarray(positions, dtype=np.float32).ravel()
+    if len(flat) != 3 * len(kb.data):
+        raise ValueError(f"{len(flat) // 3} positions for {len(kb.data)} shape-key points")
+    kb.data.foreach_set("co", flat)
+    kb.relative_key = key.reference_key
+    kb.mute = False
+    kb.value = float(value)
+    obj.data.update()
+    return kb

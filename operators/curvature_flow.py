@@ -63,25 +63,29 @@ class OBJECT_OT_ddg_curvature_flow_bake(BakeOperatorMixin, bpy.types.Operator):
         if warn:
             self.extra_reports.append(("WARNING", warn))
         mode = writers.choose_output(settings.output, len(frames), mesh.n_vertices)
-        remove_flow_bake(obj)  # replace only our previous bake (keys or cache modifier)
+        # The previous bake (keys or cache modifier, never the user's keys) goes when the first new frame arrives.
         if mode == "PC2":
-            writer = writers.PC2CacheWriter(obj, SOLVER, mesh.n_vertices, frames[0], package=_package())
+            writer = writers.PC2CacheWriter(obj, SOLVER, mesh.n_vertices, frames[0], package=_package(),
+                                            cleanup=lambda: remove_flow_bake(obj))
             if writer.warning:
                 self.extra_reports.append(("WARNING", writer.warning))
         else:
-            writer = writers.ShapeKeyWriter(obj, PREFIX)
+            writer = writers.ShapeKeyWriter(obj, PREFIX, cleanup=lambda: remove_flow_bake(obj, keep_basis=True))
         return BakeJob("Curvature Flow", frames, mesh.positions, flow.iter_frames(len(frames) - 1), writer)
 
 
-def remove_flow_bake(obj) -> int:
-    """Remove this solver's shape keys and cache modifier from ``obj``; returns items removed."""
+def remove_flow_bake(obj, keep_basis: bool = False) -> int:
+    """Remove this solver's shape keys and cache modifier from ``obj``; returns items removed.
+
+    The ``Basis`` left alone with no other keys is removed too unless ``keep_basis``.
+    """
     removed = writers.remove_shape_keys(obj, PREFIX)
     mod = obj.modifiers.get(f"DDG Cache {SOLVER}")
     if mod is not None:
         obj.modifiers.remove(mod)
         removed += 1
     key = obj.data.shape_keys
-    if key is not None and len(key.key_blocks) == 1 and key.key_blocks[0].name == "Basis" and removed:
+    if not keep_basis and key is not None and len(key.key_blocks) == 1 and key.key_blocks[0].name == "Basis" and removed:
         obj.shape_key_remove(key.key_blocks[0])  # the Basis we created, nothing else left
     return removed
 

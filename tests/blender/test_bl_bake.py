@@ -124,6 +124,28 @@ def test_cancel_keeps_finished_frames(scene, addon_module):
     assert np.allclose(positions(obj), np.array([kb.co for kb in obj.data.shape_keys.key_blocks[3].data]), atol=1e-6)
 
 
+def test_cancel_before_first_frame_keeps_previous_bake(scene, addon_module):
+    bake = addon_module("ddg_addon.bake")
+    obj, _ = _noisy_sphere(scene, frames=3)
+    obj.ddg_flow.output = "SHAPE_KEYS"
+    bpy.ops.object.ddg_curvature_flow_bake()
+    before = _key_names(obj)
+
+    # request the cancel before any step runs: the old keys must survive
+    original = bake.BakeJob.step
+
+    def step(self):
+        self.request_cancel()
+        return original(self)
+
+    bake.BakeJob.step = step
+    try:
+        bpy.ops.object.ddg_curvature_flow_bake()
+    finally:
+        bake.BakeJob.step = original
+    assert _key_names(obj) == before
+
+
 def test_invalid_input_changes_nothing(scene):
     obj, _ = _noisy_sphere(scene, frames=3)
     obj.shape_key_add(name="Basis")

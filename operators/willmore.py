@@ -1,0 +1,424 @@
+"""Willmore fairing operator: scale-invariant smoothing and G1 hole filling (course notes ch. 5 §7).
+
+``object.ddg_willmore_fair`` works in
+
+* Object Mode on the active mesh and every selected mesh;
+* Edit Mode on the selected vertices of every mesh in Edit Mode, with the
+  rest fixed — hole filling: fill the hole (Face › Fill or Grid Fill), select
+  the new patch, run; the unselected rings around it give the G1 boundary
+  conditions of ch. 5 §7.
+
+The result is the shape key ``ddg_willmore`` (value 1, relative to the Basis);
+the Basis keeps the original, a re-run starts again from the Basis and
+replaces ``ddg_willmore``, and the user's own shape keys stay. Options apply
+the result to the mesh instead, or record the flow as a shape-key sequence
+``ddg_willmore_<frame>`` keyed one step per frame from the scene start.
+Progress and Esc-cancel come from :class:`ddg_addon.bake.BakeOperatorMixin`
+(modal in the UI, synchronous in ``blender -b``); a cancelled run keeps the
+steps finished so far. The report gives the Willmore energy W before and
+after, the volume (or area) change, the steps and the time.
+"""
+
+from __future__ import annotations
+
+import time
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from ..ddg_addon import bake as bake_runner
+from ..ddg_addon import bridge, writers
+from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin
+from ..solvers.mesh_checks import MeshError
+from ..solvers.willmore import WillmoreFairing
+
+KEY_NAME = "ddg_willmore"
+SEQUENCE_PREFIX = "ddg_willmore_"
+
+
+def _basis_positions(obj) -> np.ndarray:
+    """``(n, 3)`` float64 object-space positions of the Basis (the mesh itself when it has no keys)."""
+    mesh = obj.data
+    key = mesh.shape_keys
+    if key is None:
+        return bridge.read_positions(mesh)
+    out = np.empty(3 * len(key.reference_key.data), np.float32)
+    key.reference_key.data.foreach_get("co", out)
+    return out.reshape(-1, 3).astype(np.float64)
+
+
+def remove_willmore_keys(obj) -> int:
+    """Delete ``ddg_willmore`` and the ``ddg_willmore_<frame>`` sequence; returns how many keys went.
+
+    When only a ``Basis`` is left after that, it is removed too (the add-on
+    created it); the user's keys are never touched.
+    """
+    removed = writers.remove_shape_keys(obj, KEY_NAME)  # the prefix covers the sequence too
+    key = obj.data.shape_keys
+    if removed and key is not None and len(key.key_blocks) == 1 and key.key_blocks[0].name == "Basis":
+        obj.shape_key_remove(key.key_blocks[0])
+    return removed
+
+
+def _apply_to_mesh(obj, positions: np.ndarray, rest: np.ndarray) -> None:
+    """Make ``positions`` the mesh (and its Basis); the user's keys move along so their offsets stay."""
+    remove_willmore_keys(obj)
+    mesh = obj.data
+    flat = np.ascontiguousarray(positions, np.float32).ravel()
+    key = mesh.shape_keys
+    if key is not None:
+        delta = (positions - rest).astype(np.float32)
+        buffer = np.empty(3 * len(mesh.vertices), np.float32)
+        for kb in key.key_blocks:
+            if kb == key.reference_key:
+                kb.data.foreach_set("co", flat)
+            else:
+                kb.data.foreach_get("co", buffer)
+                kb.data.foreach_set("co", buffer + delta.ravel())
+    mesh.vertices.foreach_set("co", flat)
+    mesh.update()
+
+
+class _Task:
+    """One mesh to fair: the object, its Basis positions, the solver and (animation) the writer."""
+
+    def __init__(self, obj, rest, solver, steps):
+        self.obj = obj
+        self.name = obj.name
+        self.rest = rest
+        self.solver = solver
+        self.steps = int(steps)
+        self.prepared = False
+        self.writer = None
+        self.frames: list[int] = []
+        self.result = None  # solvers.willmore.WillmoreResult once written
+
+    @property
+    def units(self) -> int:
+        return 1 + self.steps
+
+
+class FairingJob(BakeJob):
+    """The fairing of one or more meshes as a bake job: one progress unit for the setup and
+    factorisation of each mesh, one per step; results are written when the job finishes."""
+
+    def __init__(self, tasks, *, apply: bool, animate: bool, frame_start: int, edit_mode: bool, started: float):
+        super().__init__("Willmore Fairing", [], None, iter(()), None)
+        self.tasks = tasks
+        self.apply = apply
+        self.animate = animate
+        self.frame_start = int(frame_start)
+        self.edit_mode = edit_mode
+        self.started = started
+        self._current = 0
+        self._object_mode = False  # switched out of Edit Mode to write keys
+
+    @property
+    def total(self) -> int:
+        return sum(t.units for t in self.tasks)
+
+    def _to_object_mode(self):
+        if self.edit_mode and not self._object_mode:
+            bpy.ops.object.mode_set(mode="OBJECT")
+            self._object_mode = True
+
+    def _notify(self, frame):
+        bake_runner.notify_frame_listeners(self, frame)
+
+    def step(self) -> bool:
+        if self._cancel_requested:
+            self.cancelled = True
+            return False
+        while self._current < len(self.tasks):
+            task = self.tasks[self._current]
+            solver = task.solver
+            try:
+                if not task.prepared:
+                    solver.prepare()
+                    task.prepared = True
+                    if self.animate and not self.apply:
+                        self._to_object_mode()
+                        remove_willmore_keys(task.obj)
+                        task.writer = writers.ShapeKeyWriter(task.obj, SEQUENCE_PREFIX)
+                        task.writer.write(self.frame_start, task.rest)
+                        task.frames.append(self.frame_start)
+                    self.done += 1
+                    return self._after_unit(0)
+                if solver.steps_done < task.steps and not solver.converged:
+                    before = solver.steps_done
+                    x = solver.step()
+                    if solver.steps_done > before and task.writer is not None:
+                        frame = self.frame_start + solver.steps_done
+                        task.writer.write(frame, x)
+                        task.frames.append(frame)
+                    self.done += 1
+                    if solver.converged:  # early stop: skip the remaining units of this mesh
+                        self.done += task.steps - solver.steps_done - (0 if solver.steps_done > before else 1)
+                    return self._after_unit(solver.steps_done)
+            except (FloatingPointError, ValueError, np.linalg.LinAlgError, MemoryError, RuntimeError) as exc:
+                self.error = f"{task.name}: {type(exc).__name__}: {exc}"
+                return False
+            self._current += 1
+        return False
+
+    def _after_unit(self, frame) -> bool:
+        self._notify(frame)
+        if self._cancel_requested:
+            self.cancelled = True
+            return False
+        return self.done < self.total
+
+    def finish(self) -> list[int]:
+        """Write every mesh that took at least one step; returns the step counts written (empty: nothing)."""
+        written = []
+        try:
+            if any(t.solver.steps_done for t in self.tasks) or any(t.writer for t in self.tasks):
+                self._to_object_mode()
+            for task in self.tasks:
+                solver = task.solver
+                if task.writer is not None:
+                    task.writer.finish()
+                if solver.steps_done == 0:
+                    continue
+                task.result = solver.result()
+                positions = task.result.positions
+                if self.apply:
+                    _apply_to_mesh(task.obj, positions, task.rest)
+                elif task.writer is None:
+                    writers.remove_shape_keys(task.obj, SEQUENCE_PREFIX)
+                    writers.write_shape_key(task.obj, KEY_NAME, positions, 1.0)
+                written.append(solver.steps_done)
+        finally:
+            if self._object_mode:
+                if self.edit_mode and not self.apply:
+                    for task in self.tasks:  # show the faired shape while editing
+                        key = task.obj.data.shape_keys
+                        if key is not None and KEY_NAME in key.key_blocks:
+                            task.obj.active_shape_key_index = key.key_blocks.find(KEY_NAME)
+                bpy.ops.object.mode_set(mode="EDIT")
+        return written
+
+    def summary(self, written) -> tuple[str, str]:
+        seconds = time.perf_counter() - self.started
+        parts = []
+        for task in self.tasks:
+            res = task.result
+            if res is None:
+                parts.append(f"{task.name}: unchanged")
+                continue
+            if res.volume_change is not None:
+                size = f"volume {100 * res.volume_change:+.4f} %"
+            else:
+                size = f"area {100 * res.area_change:+.4f} %"
+            stop = " (converged)" if res.converged else ""
+            parts.append(f"{task.name}: W {res.willmore_before:.4g} → {res.willmore_after:.4g}, {size}, "
+                         f"{res.steps} steps{stop}")
+        where = "applied to the mesh" if self.apply else (
+            f"shape keys {SEQUENCE_PREFIX}####" if self.animate else f"shape key {KEY_NAME}")
+        body = "; ".join(parts) + f"; {seconds:.2f} s, {where}"
+        if self.error:
+            return "ERROR", f"Willmore fairing stopped by an error (finished steps kept): {self.error}; {body}"
+        if self.cancelled:
+            return "WARNING", f"Willmore fairing cancelled, kept the steps finished so far: {body}"
+        return "INFO", f"Willmore fairing: {body}"
+
+
+def _mesh_poll(cls, context):
+    obj = context.active_object
+    if obj is None or obj.type != "MESH":
+        cls.poll_message_set("Select a mesh object")
+        return False
+    if context.mode not in {"OBJECT", "EDIT_MESH"}:
+        cls.poll_message_set("Switch to Object Mode or Edit Mode")
+        return False
+    return True
+
+
+class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
+    """Fair the mesh with Willmore flow: smooths without shrinking (scale invariant) and fills holes smoothly. In Edit Mode only the selection moves. The result is the shape key ddg_willmore (Esc cancels and keeps the steps done)"""
+
+    bl_idname = "object.ddg_willmore_fair"
+    bl_label = "Willmore Fairing"
+    bl_options = {"REGISTER", "UNDO"}
+
+    steps: IntProperty(
+        name="Steps", default=20, min=1, soft_max=500, max=100000,
+        description="Most implicit steps to take (count); the flow stops earlier once the energy stops changing",
+    )
+    step_size: FloatProperty(
+        name="Step Size", default=1.0, min=1e-4, soft_max=20.0, max=1e4, precision=3,
+        description=(
+            "Time step, dimensionless and mesh-relative: h = step size × (mean edge length)², so a value means "
+            "the same on any mesh and at any scale. 0.05 gentle denoising, 1 smoothing, 2–10 strong fairing and "
+            "hole filling (a line search keeps large steps stable)"
+        ),
+    )
+    preserve: EnumProperty(
+        name="Preserve", default="VOLUME",
+        items=[
+            ("VOLUME", "Volume", "Keep the enclosed volume (closed meshes; open meshes keep their area instead)"),
+            ("AREA", "Area", "Keep the total surface area"),
+            ("NONE", "None", "No size constraint (the flow is scale invariant and may drift in size)"),
+        ],
+        description=(
+            "Size constraint. Not applied when fixed vertices surround the moving part (Edit Mode selections, "
+            "filled holes, open meshes with their boundary fixed): they hold the size"
+        ),
+    )
+    fixed_group: StringProperty(
+        name="Fixed Group", default="",
+        description="Vertex group whose vertices (weight > 0.5) do not move; on open meshes without one the boundary is fixed",
+    )
+    apply: BoolProperty(
+        name="Apply", default=False,
+        description="Write the result into the mesh itself instead of the ddg_willmore shape key (your shape keys keep their offsets)",
+    )
+    animate: BoolProperty(
+        name="Animate", default=False,
+        description=(
+            "Record the flow as shape keys ddg_willmore_<frame>, one step per frame from the scene's start frame, "
+            "keyframed so the fairing plays back (instead of the single ddg_willmore key)"
+        ),
+    )
+    newton_iterations: IntProperty(
+        name="Newton Iterations", default=1, min=1, max=20,
+        description="Inexact Newton iterations per implicit step (count); 1 is the course's semi-implicit scheme",
+    )
+    tolerance: FloatProperty(
+        name="Stop Tolerance", default=1e-6, min=0.0, max=0.1, precision=7, step=0.0001,
+        description="Stop once a step lowers the bending energy by less than this fraction of it (dimensionless; 0: always take every step)",
+    )
+    refactor_every: IntProperty(
+        name="Refactor Every", default=0, min=0, soft_max=100,
+        description="Rebuild and refactorise the implicit matrix at the current shape every this many steps (count; 0: once). Helps very large deformations",
+    )
+    tangential: EnumProperty(
+        name="Tangential", default="RELAX",
+        items=[
+            ("RELAX", "Relax, Then Settle", "Vertices slide freely while that lowers the energy much (irregular triangles relax), then move only along their normals so the flow settles"),
+            ("NORMAL", "Normals Only", "Vertices move only along their normals: the triangulation's layout is kept"),
+            ("FREE", "Free", "Vertices may always slide along the surface (the flow may not settle)"),
+        ],
+        description="How vertices may move along the surface",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return _mesh_poll(cls, context)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        col = layout.column()
+        col.prop(self, "steps")
+        col.prop(self, "step_size")
+        col.prop(self, "preserve")
+        obj = context.active_object
+        if obj is not None and obj.type == "MESH":
+            col.prop_search(self, "fixed_group", obj, "vertex_groups")
+        else:
+            col.prop(self, "fixed_group")
+        col.prop(self, "apply")
+        sub = col.column()
+        sub.active = not self.apply
+        sub.prop(self, "animate")
+        col.separator()
+        col.prop(self, "tangential")
+        col.prop(self, "newton_iterations")
+        col.prop(self, "tolerance")
+        col.prop(self, "refactor_every")
+
+    def _targets(self, context, edit_mode):
+        if edit_mode:
+            objs = [o for o in context.objects_in_mode_unique_data if o.type == "MESH"]
+        else:
+            objs = [o for o in context.selected_objects if o.type == "MESH"]
+            active = context.active_object
+            if active is not None and active.type == "MESH" and active not in objs:
+                objs.insert(0, active)
+        seen, out = set(), []
+        for o in objs:
+            if o.data.name not in seen:  # linked duplicates share one mesh: fair it once
+                seen.add(o.data.name)
+                out.append(o)
+        return out
+
+    def build_job(self, context):
+        started = time.perf_counter()
+        edit_mode = context.mode == "EDIT_MESH"
+        tasks = []
+        for obj in self._targets(context, edit_mode):
+            arrays = bridge.read_mesh(obj, space="OBJECT")  # flushes Edit Mode first
+            if len(arrays.triangles) == 0:
+                raise BakeError(f"{obj.name} has no faces to fair")
+            key = obj.data.shape_keys
+            if key is not None and not key.use_relative and not self.apply:
+                raise BakeError(f"{obj.name} uses absolute shape keys; switch them to relative or use Apply")
+            fixed = np.zeros(arrays.n_vertices, bool)
+            if self.fixed_group:
+                if obj.vertex_groups.get(self.fixed_group) is None:
+                    raise BakeError(f"vertex group {self.fixed_group!r} not found on {obj.name}")
+                fixed |= bridge.vertex_group_weights(obj, self.fixed_group) > 0.5
+            if edit_mode:
+                if not arrays.selected_vertices.any():
+                    self.extra_reports.append(("INFO", f"{obj.name}: nothing selected, left as it is"))
+                    continue
+                fixed |= ~arrays.selected_vertices
+            rest = _basis_positions(obj)
+            if len(rest) != arrays.n_vertices:
+                raise BakeError(f"{obj.name}: its shape keys do not match its vertices")
+            try:
+                solver = WillmoreFairing(
+                    rest, arrays.triangles, step_size=self.step_size, preserve=self.preserve, fixed=fixed,
+                    newton_iterations=self.newton_iterations, tolerance=self.tolerance,
+                    refactor_every=self.refactor_every, tangential=self.tangential,
+                )
+            except (MeshError, ValueError) as exc:
+                raise BakeError(f"{obj.name}: {exc}") from None
+            for w in solver.warnings:
+                self.extra_reports.append(("WARNING", f"{obj.name}: {w}"))
+            for note in solver.notes:
+                self.extra_reports.append(("INFO", f"{obj.name}: {note}"))
+            warn = bridge.nonuniform_scale_warning(obj)
+            if warn:
+                self.extra_reports.append(("WARNING", warn))
+            if key is not None and any(not kb.name.startswith(KEY_NAME) for kb in key.key_blocks[1:]):
+                self.extra_reports.append(("INFO", f"{obj.name}: the fairing starts from the Basis; your shape keys are kept"))
+            tasks.append(_Task(obj, rest, solver, self.steps))
+        if not tasks:
+            if edit_mode:
+                raise BakeError("Select the vertices to fair (the unselected part stays fixed)")
+            raise BakeError("Select a mesh object")
+        if self.apply and self.animate:
+            self.extra_reports.append(("WARNING", "Apply writes the final shape into the mesh; Animate is ignored"))
+        return FairingJob(tasks, apply=self.apply, animate=self.animate and not self.apply,
+                          frame_start=context.scene.frame_start, edit_mode=edit_mode, started=started)
+
+
+class OBJECT_OT_ddg_willmore_clear(bpy.types.Operator):
+    """Delete the Willmore fairing result (the ddg_willmore shape key and the ddg_willmore_#### sequence); your shape keys stay"""
+
+    bl_idname = "object.ddg_willmore_clear"
+    bl_label = "Clear Willmore Fairing"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        if obj is None or obj.type != "MESH":
+            cls.poll_message_set("Select a mesh object")
+            return False
+        if obj.mode != "OBJECT":
+            cls.poll_message_set("Switch to Object Mode")
+            return False
+        return True
+
+    def execute(self, context):
+        objs = {o for o in context.selected_objects if o.type == "MESH"} | {context.active_object}
+        removed = sum(remove_willmore_keys(o) for o in objs)
+        self.report({"INFO"}, f"removed {removed} Willmore shape keys" if removed else "nothing to clear")
+        return {"FINISHED"}
+
+
+CLASSES = (OBJECT_OT_ddg_willmore_fair, OBJECT_OT_ddg_willmore_clear)
