@@ -77,8 +77,12 @@ def _key_fcurves(key):
     return getattr(action, "fcurves", None)  # Blender < 4.4 only; removed in 5.0
 
 
-def remove_shape_keys(obj, prefix: str) -> int:
-    """Delete the shape keys named ``prefix…`` (and their F-curves); returns how many."""
+def remove_shape_keys(obj, prefix: str, drop_lone_basis: bool = False) -> int:
+    """Delete the shape keys named ``prefix…`` (and their F-curves); returns how many.
+
+    With ``drop_lone_basis`` a ``Basis`` left with no other key is removed as
+    well (it was created by the bake), so the mesh is as before the bake.
+    """
     key = obj.data.shape_keys
     if key is None:
         return 0
@@ -89,6 +93,9 @@ def remove_shape_keys(obj, prefix: str) -> int:
             fcurves.remove(fc)
     for n in names:
         obj.shape_key_remove(key.key_blocks[n])
+    key = obj.data.shape_keys
+    if drop_lone_basis and names and key is not None and len(key.key_blocks) == 1 and key.key_blocks[0].name == "Basis":
+        obj.shape_key_remove(key.key_blocks[0])
     return len(names)
 
 

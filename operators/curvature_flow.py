@@ -6,6 +6,7 @@ import bpy
 import numpy as np
 
 from ..ddg_addon import bridge, writers
+from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin, scene_frames
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
 from ..solvers.curvature_flow import CurvatureFlow
@@ -19,14 +20,7 @@ def _package():
 
 
 def _mesh_poll(cls, context):
-    obj = context.active_object
-    if obj is None or obj.type != "MESH":
-        cls.poll_message_set("Select a mesh object")
-        return False
-    if obj.mode != "OBJECT":
-        cls.poll_message_set("Switch to Object Mode to bake")
-        return False
-    return True
+    return active_object_poll(cls, context, {"MESH"}, "a mesh object")
 
 
 class OBJECT_OT_ddg_curvature_flow_bake(BakeOperatorMixin, bpy.types.Operator):
@@ -79,15 +73,12 @@ def remove_flow_bake(obj, keep_basis: bool = False) -> int:
 
     The ``Basis`` left alone with no other keys is removed too unless ``keep_basis``.
     """
-    removed = writers.remove_shape_keys(obj, PREFIX)
+    removed = 0
     mod = obj.modifiers.get(f"DDG Cache {SOLVER}")
     if mod is not None:
         obj.modifiers.remove(mod)
         removed += 1
-    key = obj.data.shape_keys
-    if not keep_basis and key is not None and len(key.key_blocks) == 1 and key.key_blocks[0].name == "Basis" and removed:
-        obj.shape_key_remove(key.key_blocks[0])  # the Basis we created, nothing else left
-    return removed
+    return removed + writers.remove_shape_keys(obj, PREFIX, drop_lone_basis=not keep_basis)
 
 
 class OBJECT_OT_ddg_curvature_flow_free(bpy.types.Operator):

@@ -26,6 +26,7 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
 from ..ddg_addon import bridge, writers
+from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin, scene_frames
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
 from ..solvers.rods import (MeshColliders, RodModel, RodSimulation, RodTopology, resample_polyline, rod_stiffness,
@@ -263,14 +264,7 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
-        if obj is None or obj.type not in ROD_TYPES:
-            cls.poll_message_set("Select a curve or hair (Curves) object")
-            return False
-        if obj.mode != "OBJECT":
-            cls.poll_message_set("Switch to Object Mode to bake")
-            return False
-        return True
+        return active_object_poll(cls, context, ROD_TYPES, "a curve or hair (Curves) object")
 
     def build_job(self, context):
         scene = context.scene
@@ -437,10 +431,7 @@ def remove_rod_bake(obj) -> int:
     """Delete this solver's keys on ``obj`` and its baked copy; returns items removed."""
     removed = 0
     if obj.type == "CURVE":
-        removed = writers.remove_shape_keys(obj, PREFIX)
-        key = obj.data.shape_keys
-        if key is not None and len(key.key_blocks) == 1 and key.key_blocks[0].name == "Basis" and removed:
-            obj.shape_key_remove(key.key_blocks[0])
+        removed = writers.remove_shape_keys(obj, PREFIX, drop_lone_basis=True)
     removed += _remove_copy(obj)
     return removed
 
@@ -454,11 +445,7 @@ class OBJECT_OT_ddg_rod_clear(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
-        if obj is None or obj.type not in ROD_TYPES:
-            cls.poll_message_set("Select a curve or hair (Curves) object")
-            return False
-        return True
+        return active_object_poll(cls, context, ROD_TYPES, "a curve or hair (Curves) object", modes=None)
 
     def execute(self, context):
         obj = context.active_object

@@ -29,6 +29,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 
 from ..ddg_addon import bake as bake_runner
 from ..ddg_addon import bridge, writers
+from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin
 from ..solvers.mesh_checks import MeshError
 from ..solvers.willmore import WillmoreFairing
@@ -225,14 +226,8 @@ class FairingJob(BakeJob):
 
 
 def _mesh_poll(cls, context):
-    obj = context.active_object
-    if obj is None or obj.type != "MESH":
-        cls.poll_message_set("Select a mesh object")
-        return False
-    if context.mode not in {"OBJECT", "EDIT_MESH"}:
-        cls.poll_message_set("Switch to Object Mode or Edit Mode")
-        return False
-    return True
+    return active_object_poll(cls, context, {"MESH"}, "a mesh object", modes=("OBJECT", "EDIT"),
+                              mode_message="Switch to Object Mode or Edit Mode")
 
 
 class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
