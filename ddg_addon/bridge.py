@@ -164,7 +164,11 @@ def vertex_group_weights(obj: bpy.types.Object, name: str) -> np.ndarray:
 
 
 def read_uv(mesh: bpy.types.Mesh, name: str):
-    """``(uv (l, 2) float64, pinned (l,) bool)`` of UV layer ``name``; ``KeyError`` if missing."""
+    """``(uv (l, 2) float64, pinned (l,) bool)`` of UV layer ``name``; ``KeyError`` if missing.
+
+    Reads the object data, so in Edit Mode call it after switching to Object
+    Mode (the edit BMesh holds the live UVs there).
+    """
     layer = mesh.uv_layers.get(name)
     if layer is None:
         raise KeyError(f"UV map {name!r} not found on {mesh.name!r}")

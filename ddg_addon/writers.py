@@ -279,8 +279,9 @@ def write_uv(mesh, uv: np.ndarray, name: str = "DDG_Conformal", *, loop_mask: np
     A missing layer is created. An existing ``DDG_*`` layer is the add-on's and
     is updated; any other existing layer is only written with ``replace=True``
     (raises ``PermissionError`` otherwise). With ``loop_mask`` ``(l,)`` only
-    those loops change (Edit-Mode unwraps of a selection). Works in Edit Mode
-    by round-tripping through object data.
+    those loops change (Edit-Mode unwraps of a selection). Object Mode only:
+    in Edit Mode the UVs live in the edit BMesh, so callers switch to Object
+    Mode for the write and back (as the UV operator does).
     """
     layer = mesh.uv_layers.get(name)
     if layer is not None and not name.startswith("DDG_") and not replace:

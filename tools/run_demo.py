@@ -9,6 +9,7 @@ against the built extension installed into an isolated user directory
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -25,6 +26,7 @@ def main() -> int:
     import blender_session
 
     zip_path = blender_session.platform_zip()
+    shutil.rmtree(USER, ignore_errors=True)  # install the freshly built zip, never a stale copy
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(USER), DDG_EXTENSION_ZIP=str(zip_path))
     failures = 0
     for script in sorted((ROOT / "sample_scenes").glob("*.py")):
