@@ -9,13 +9,22 @@ def mesh_from_arrays(name, vertices, faces, scene=None):
     mesh = bpy.data.meshes.new(name)
     mesh.from_pydata(np.asarray(vertices, float).tolist(), [], [list(map(int, f)) for f in faces])
     mesh.update()
-    obj = bpy.data.objects.new(name, mesh)
+    return link_and_select(bpy.data.objects.new(name, mesh), scene)
+
+
+def link_and_select(obj, scene=None):
+    """Link ``obj`` into the scene and make it the only selected, active object."""
     (scene or bpy.context.scene).collection.objects.link(obj)
     for o in bpy.context.view_layer.objects:
         o.select_set(False)
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
     return obj
+
+
+def key_names(obj):
+    """Names of the shape keys of ``obj`` (mesh or curve), [] when it has none."""
+    return [kb.name for kb in obj.data.shape_keys.key_blocks] if obj.data.shape_keys else []
 
 
 def positions(obj, evaluated=True):

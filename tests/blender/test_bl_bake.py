@@ -9,7 +9,7 @@ import bpy
 import numpy as np
 import pytest
 
-from bl_helpers import attribute, mesh_from_arrays, positions
+from bl_helpers import attribute, key_names, mesh_from_arrays, positions
 from conftest import ROOT, USER_DIR
 
 
@@ -25,15 +25,11 @@ def _noisy_sphere(scene, frames=5):
     return obj, co
 
 
-def _key_names(obj):
-    return [kb.name for kb in obj.data.shape_keys.key_blocks] if obj.data.shape_keys else []
-
-
 def test_shape_key_bake_round_trip(scene, addon_module):
     obj, rest = _noisy_sphere(scene, frames=6)
     obj.ddg_flow.output = "SHAPE_KEYS"
     assert bpy.ops.object.ddg_curvature_flow_bake() == {"FINISHED"}
-    names = _key_names(obj)
+    names = key_names(obj)
     assert names == ["Basis"] + [f"ddg_flow_{f:04d}" for f in range(1, 7)]
     # frame f shows key f exactly; frame_start is the initial state
     flow = addon_module("solvers.curvature_flow").CurvatureFlow(rest, _tris(obj), step=obj.ddg_flow.step)
@@ -63,11 +59,11 @@ def test_rebake_keeps_user_keys_and_free(scene):
     bpy.ops.object.ddg_curvature_flow_bake()
     scene.frame_end = 4
     bpy.ops.object.ddg_curvature_flow_bake()  # re-bake replaces only ddg_flow_ keys
-    names = _key_names(obj)
+    names = key_names(obj)
     assert names == ["Basis", "smile"] + [f"ddg_flow_{f:04d}" for f in range(1, 5)]
     assert tuple(obj.data.shape_keys.key_blocks["smile"].data[0].co) == (9, 9, 9)
     bpy.ops.object.ddg_curvature_flow_free()
-    assert _key_names(obj) == ["Basis", "smile"]
+    assert key_names(obj) == ["Basis", "smile"]
 
 
 def test_pc2_bake_round_trip(scene, addon_module, tmp_path):
@@ -119,7 +115,7 @@ def test_cancel_keeps_finished_frames(scene, addon_module):
     finally:
         bake.remove_frame_listener(stop_after_three)
     assert seen == [1, 2, 3]
-    assert _key_names(obj) == ["Basis", "ddg_flow_0001", "ddg_flow_0002", "ddg_flow_0003"]
+    assert key_names(obj) == ["Basis", "ddg_flow_0001", "ddg_flow_0002", "ddg_flow_0003"]
     scene.frame_set(3)
     assert np.allclose(positions(obj), np.array([kb.co for kb in obj.data.shape_keys.key_blocks[3].data]), atol=1e-6)
 
@@ -129,7 +125,7 @@ def test_cancel_before_first_frame_keeps_previous_bake(scene, addon_module):
     obj, _ = _noisy_sphere(scene, frames=3)
     obj.ddg_flow.output = "SHAPE_KEYS"
     bpy.ops.object.ddg_curvature_flow_bake()
-    before = _key_names(obj)
+    before = key_names(obj)
 
     # request the cancel before any step runs: the old keys must survive
     original = bake.BakeJob.step
@@ -143,7 +139,7 @@ def test_cancel_before_first_frame_keeps_previous_bake(scene, addon_module):
         bpy.ops.object.ddg_curvature_flow_bake()
     finally:
         bake.BakeJob.step = original
-    assert _key_names(obj) == before
+    assert key_names(obj) == before
 
 
 def test_invalid_input_changes_nothing(scene):
@@ -153,7 +149,7 @@ def test_invalid_input_changes_nothing(scene):
     obj.data.vertices[5].co = (float("nan"), 0, 0)
     with pytest.raises(RuntimeError, match="NaN"):
         bpy.ops.object.ddg_curvature_flow_bake()
-    assert _key_names(obj) == ["Basis", "mine"]
+    assert key_names(obj) == ["Basis", "mine"]
     obj.ddg_flow.pin_group = "missing"
     with pytest.raises(RuntimeError, match="not found"):
         bpy.ops.object.ddg_curvature_flow_bake()

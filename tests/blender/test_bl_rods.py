@@ -6,6 +6,8 @@ import bpy
 import numpy as np
 import pytest
 
+from bl_helpers import key_names, link_and_select
+
 
 def _poly_curve(name, points, cyclic=False, scene=None):
     curve = bpy.data.curves.new(name, type="CURVE")
@@ -15,17 +17,7 @@ def _poly_curve(name, points, cyclic=False, scene=None):
     sp.points.add(len(pts) - 1)
     sp.points.foreach_set("co", np.column_stack([pts, np.ones(len(pts))]).astype(np.float32).ravel())
     sp.use_cyclic_u = cyclic
-    obj = bpy.data.objects.new(name, curve)
-    (scene or bpy.context.scene).collection.objects.link(obj)
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    bpy.context.view_layer.objects.active = obj
-    obj.select_set(True)
-    return obj
-
-
-def _key_names(obj):
-    return [kb.name for kb in obj.data.shape_keys.key_blocks] if obj.data.shape_keys else []
+    return link_and_select(bpy.data.objects.new(name, curve), scene)
 
 
 def _key_points(obj, frame, attr="co"):
@@ -67,7 +59,7 @@ def test_rope_clamped_at_one_end_swings_down(scene):
     assert obj.hide_viewport and obj.hide_render
     assert len(out.data.splines) == 1 and len(out.data.splines[0].points) == 32
     assert out.data.bevel_depth == pytest.approx(0.005)
-    assert _key_names(out) == ["Basis"] + [f"ddg_rod_{f:04d}" for f in range(1, 25)]
+    assert key_names(out) == ["Basis"] + [f"ddg_rod_{f:04d}" for f in range(1, 25)]
     first = _key_points(out, 1)
     assert np.allclose(first[[0, -1]], [(0, 0, 1), (1.5, 0, 1)], atol=1e-6)
     tip_z = []
@@ -96,16 +88,16 @@ def test_bake_on_the_object_itself_keeps_user_keys(scene):
     mine.data[3].co = (9, 9, 9)
     assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
     assert bpy.data.objects.get("Wire_ddg_rod") is None
-    assert _key_names(obj) == ["Basis", "mine"] + [f"ddg_rod_{f:04d}" for f in range(1, 5)]
+    assert key_names(obj) == ["Basis", "mine"] + [f"ddg_rod_{f:04d}" for f in range(1, 5)]
     assert tuple(obj.data.shape_keys.key_blocks["mine"].data[3].co) == (9, 9, 9)
     # keys are local: the rest frame equals the spline's own points
     assert np.allclose(_key_points(obj, 1), pts, atol=1e-6)
     assert _key_points(obj, 4)[-1, 2] < -0.01  # gravity acts in world space
     scene.frame_end = 3
     bpy.ops.object.ddg_rod_bake()  # re-bake replaces only ddg_rod_ keys
-    assert _key_names(obj) == ["Basis", "mine"] + [f"ddg_rod_{f:04d}" for f in range(1, 4)]
+    assert key_names(obj) == ["Basis", "mine"] + [f"ddg_rod_{f:04d}" for f in range(1, 4)]
     bpy.ops.object.ddg_rod_clear()
-    assert _key_names(obj) == ["Basis", "mine"]
+    assert key_names(obj) == ["Basis", "mine"]
 
 
 def test_twist_turns_produce_tilt(scene):
@@ -156,7 +148,7 @@ def test_bake_all_and_clear(scene):
     bpy.ops.object.select_all(action="DESELECT")
     assert bpy.ops.scene.ddg_bake_all() == {"FINISHED"}
     out = bpy.data.objects["Hair_ddg_rod"]
-    assert _key_names(out)[-1] == "ddg_rod_0003"
+    assert key_names(out)[-1] == "ddg_rod_0003"
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.object.ddg_rod_clear() == {"FINISHED"}
     assert bpy.data.objects.get("Hair_ddg_rod") is None and not obj.hide_viewport
