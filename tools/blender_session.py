@@ -28,8 +28,9 @@ def isolate(user_dir) -> Path:
     return user_dir
 
 
-def platform_zip(dist=ROOT / "dist") -> Path:
-    """The built zip for this machine's platform."""
+def platform_zip(dist=None) -> Path:
+    """The built zip for this machine's platform (in ``$DDG_DIST`` when set, else ``dist/``)."""
+    dist = Path(os.environ.get("DDG_DIST", ROOT / "dist")) if dist is None else dist
     machine = platform.machine().lower()
     arch = "arm64" if machine in {"arm64", "aarch64"} else "x64"
     osname = {"linux": "linux", "darwin": "macos", "win32": "windows"}[sys.platform]

@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DIST = ROOT / "dist"
+DIST = Path(os.environ.get("DDG_DIST", ROOT / "dist")).resolve()  # DDG_DIST: a private output folder (parallel work)
 
 
 def blender_ext_path() -> Path:

@@ -9,6 +9,7 @@ from an empty scene with the add-on enabled.
 from __future__ import annotations
 
 import importlib
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -20,7 +21,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import blender_session  # noqa: E402
 
-USER_DIR = ROOT / "build" / f"blender_user_py{sys.version_info.major}{sys.version_info.minor}"
+# DDG_BLENDER_USER_DIR: a private user directory, so parallel test runs do not wipe each other's install
+USER_DIR = Path(os.environ.get("DDG_BLENDER_USER_DIR") or ROOT / "build" / f"blender_user_py{sys.version_info.major}{sys.version_info.minor}")
 if "bpy" not in sys.modules:
     shutil.rmtree(USER_DIR, ignore_errors=True)
 blender_session.isolate(USER_DIR)
