@@ -88,3 +88,20 @@ def random_rotation(seed: int = 0) -> np.ndarray:
     if np.linalg.det(q) < 0:
         q[:, 0] *= -1
     return q
+
+
+def grid_rectangle(nx: int, ny: int, length_x: float = 1.0, length_y: float = 1.0, z_func=None):
+    """Flat (or height-field) ``nx × ny``-vertex grid on ``[0, length_x] × [0, length_y]``.
+
+    Vertex ``(i, j)`` is index ``i * ny + j`` at ``(i length_x/(nx−1), j length_y/(ny−1))``;
+    each quad is split along its ``(i, j)–(i+1, j+1)`` diagonal, counter-clockwise seen from +z.
+    """
+    x = np.linspace(0, length_x, nx)
+    y = np.linspace(0, length_y, ny)
+    xx, yy = np.meshgrid(x, y, indexing="ij")
+    zz = np.zeros_like(xx) if z_func is None else z_func(xx, yy)
+    verts = np.stack([xx, yy, zz], -1).reshape(-1, 3)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return verts, faces.astype(np.int64)
