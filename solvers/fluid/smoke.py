@@ -83,6 +83,10 @@ class SmokeSimulation:
     frame_dt : seconds per frame (e.g. 1/24).
     substeps : fluid steps per frame (>= 1).
     solver : linear solver of the Poisson step, ``"auto"``, ``"direct"`` or ``"cg"`` (see :class:`VolumeFluid`).
+    conserve_mass : rescale the advected density each step so the total smoke mass ``Σ V_i ρ_i``
+        (``V_i`` a quarter of the incident tet volumes) is exactly what it was before advection — the
+        domain is closed, so only emitters and dissipation change it. Linear semi-Lagrangian
+        interpolation alone loses mass (measured: 87 % in 1.5 s of heavy smoke settling in a sphere).
 
     Attributes
     ----------
@@ -94,7 +98,7 @@ class SmokeSimulation:
     def __init__(self, tetmesh, *, emitters=(), viscosity: float = 0.0, buoyancy_density: float = 0.05,
                  buoyancy_temperature: float = 0.02, ambient_temperature: float = 0.0,
                  gravity=(0.0, 0.0, -9.81), dissipation: float = 0.0, frame_dt: float = 1.0 / 24.0,
-                 substeps: int = 1, solver: str = "auto"):
+                 substeps: int = 1, solver: str = "auto", conserve_mass: bool = True):
         for name, val in (("buoyancy_density", buoyancy_density), ("buoyancy_temperature", buoyancy_temperature),
                           ("ambient_temperature", ambient_temperature), ("dissipation", dissipation),
                           ("frame_dt", frame_dt)):
@@ -122,6 +126,9 @@ class SmokeSimulation:
         self.tets = cx.tets
         nv = len(self.vertices)
         self.density = np.zeros(nv)
+        self.conserve_mass = bool(conserve_mass)
+        self.vertex_volumes = np.bincount(self.tets.ravel(), np.repeat(self.fluid.field.tet_volumes / 4.0, 4),
+                                          minlength=nv)
         self.temperature = np.full(nv, self.ambient_temperature)
         # each vertex starts in one of its tets
         self._vertex_tet = np.zeros(nv, dtype=np.int64)
@@ -162,6 +169,10 @@ class SmokeSimulation:
         """``{'density': (k,), 'temperature': (k,)}`` at the sample points (temperature in K, absolute)."""
         return {"density": self.sample(self.density), "temperature": self.sample(self.temperature)}
 
+    def total_mass(self, density=None) -> float:
+        """``Σ V_i ρ_i``: the smoke in the domain (density units × m³)."""
+        return float(np.dot(self.vertex_volumes, self.density if density is None else density))
+
     def density_centroid(self) -> np.ndarray:
         """``(3,)`` density-weighted mean position (tet volumes as weights); NaN when there is no smoke."""
         d = self.sample(self.density) * self.fluid.field.tet_volumes
@@ -179,6 +190,10 @@ class SmokeSimulation:
         _, tb, lb = fl.backtrack(self.vertices, self._vertex_tet, h, vv, self._vertex_lam)
         tt = self.tets[tb]
         rho = np.einsum("nj,nj->n", lb, self.density[tt])
+        if self.conserve_mass:
+            before, after = self.total_mass(self.density), self.total_mass(rho)
+            if after > 0:
+                rho *= before / after
         temp = np.einsum("nj,nj->n", lb, self.temperature[tt])
         if self.dissipation > 0:
             k = np.exp(-self.dissipation * h)

@@ -83,3 +83,21 @@ def test_bad_inputs_are_refused(tall_box):
         SmokeSimulation(tall_box, substeps=0)
     with pytest.raises(ValueError):
         SmokeSimulation(tall_box, viscosity=-1.0)
+
+
+def test_settling_smoke_keeps_its_mass(tall_box):
+    """Heavy smoke falling in a closed box: the mass-corrected advection keeps Σ V ρ (to 1e-12); plain linear
+    semi-Lagrangian interpolation loses some of it at the walls."""
+    masses = {}
+    for conserve in (True, False):
+        sim = SmokeSimulation(tall_box, buoyancy_density=2.0, buoyancy_temperature=0.0, conserve_mass=conserve)
+        p = sim.vertices
+        sim.density[:] = np.exp(-np.sum((p - [0.5, 0.5, 1.4]) ** 2, axis=1) / 0.05)
+        m0 = sim.total_mass()
+        for _ in range(24):
+            sim.step()
+        masses[conserve] = sim.total_mass() / m0
+        assert np.all(sim.density >= 0)
+        assert sim.density_centroid()[2] < 1.3  # it sinks
+    assert masses[True] == pytest.approx(1.0, abs=1e-12)
+    assert masses[False] < 0.999
