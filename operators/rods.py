@@ -17,6 +17,15 @@ the twist):
 Curves (hair) objects are rods too, one per strand; they have no shape keys,
 so they always bake onto a POLY curve ``<name>_ddg_rod`` (one spline per
 strand, bevelled with the rod radius), the hair object itself hidden.
+
+``ddg_rod.attached_object`` welds a mesh to the first spline's start or end as
+a rigid body (ch. 6 §8; mass from a density or given, centre and inertia from
+the closed mesh or a box/sphere of its bounds). The solver integrates it and
+the bake keys its location and rotation in a new action ``<body>_ddg_rod_body``
+(the body's own action is kept aside and put back, with its transform, by
+``object.ddg_rod_clear``). ``twist_turns_start`` turns the start clamp on its
+own schedule; ``use_point_radius`` varies the section with the spline points'
+radius (stiffness ∝ r⁴, mass and stretch stiffness ∝ r², contact radius ∝ r).
 """
 
 from __future__ import annotations
@@ -29,8 +38,9 @@ from ..ddg_addon import bridge, writers
 from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin, scene_frames
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
-from ..solvers.rods import (MeshColliders, RodModel, RodSimulation, RodTopology, resample_polyline, rod_stiffness,
-                            section_properties)
+from ..solvers.rods import (MeshColliders, RodModel, RodSimulation, RodTopology, resample_polyline, resample_values,
+                            rod_stiffness, section_properties)
+from ..solvers.rods.rigid import RigidBody, box_inertia, mesh_mass_properties, sphere_inertia
 
 PREFIX = "ddg_rod_"
 COPY_SUFFIX = "_ddg_rod"
@@ -88,9 +98,42 @@ class DDG_PG_rod(bpy.types.PropertyGroup):
                                             "about its edge; ramped linearly over the frame range, or keyframe this value "
                                             "to twist on your own schedule. Cyclic splines: the twist closed into the "
                                             "ring from the first frame (turns, 1 = 360°)"))
+    twist_turns_start: FloatProperty(name="Start Twist Turns", default=0.0, soft_min=-50.0, soft_max=50.0,
+                                     description=("Turns the start clamp rotates about its edge, in addition to Twist Turns "
+                                                  "when only the start is clamped; with both ends clamped the start follows "
+                                                  "this value and the end follows Twist Turns. Ramped over the frame range, "
+                                                  "or keyframe it (turns, 1 = 360°)"))
+    use_point_radius: BoolProperty(name="Radius per Point", default=False,
+                                   description=("Vary the cross-section along the rod with the spline points' Radius "
+                                                "(× Bevel Depth when Radius from Bevel is on, else × Radius): stiffness, "
+                                                "mass and collision radius follow it"))
+    attached_object: PointerProperty(name="Attached Body", type=bpy.types.Object,
+                                     poll=lambda self, obj: obj.type == "MESH",
+                                     description=("A mesh welded to a rod end as a rigid body (e.g. the bob of a spring): the "
+                                                  "solver moves it and keys its location and rotation; the rod end should "
+                                                  "touch it. Attaches to the first spline"))
+    attach_end: EnumProperty(name="Attach To", default="END", items=[
+        ("END", "End", "Weld the body to the last edge of the first spline"),
+        ("START", "Start", "Weld the body to the first edge of the first spline"),
+    ], description="Which rod end carries the attached body (that end must not be clamped)")
+    body_mass_mode: EnumProperty(name="Body Mass", default="DENSITY", items=[
+        ("DENSITY", "Density", "Mass = density × the body's volume"),
+        ("MASS", "Mass", "Give the body's mass directly"),
+    ], description="How the attached body's mass is given")
+    body_density: FloatProperty(name="Body Density", default=7850.0, min=1e-3, soft_max=20000.0,
+                                description="Density of the attached body in kg/m³ (steel 7850, wood 600)")
+    body_mass: FloatProperty(name="Body Mass", default=0.5, min=1e-6, soft_max=100.0, unit="MASS",
+                             description="Mass of the attached body in kg")
+    body_inertia: EnumProperty(name="Inertia From", default="MESH", items=[
+        ("MESH", "Mesh", "Mass, centre and inertia tensor of the closed mesh (uniform density)"),
+        ("BOX", "Box", "A solid box of the object's bounding box"),
+        ("SPHERE", "Sphere", "A solid ball of the bounding box's mean radius"),
+    ], description="How the attached body's centre of mass and moment of inertia are computed")
+    body_drag: FloatProperty(name="Body Drag", default=0.0, min=0.0, soft_max=10.0,
+                             description="Viscous drag on the attached body: force −drag·v (N·s/m) and torque −drag·r²·ω with r its bounding radius")
     use_gravity: BoolProperty(name="Gravity", default=True, description="Apply the scene's gravity (m/s²)")
     use_collision_objects: BoolProperty(name="Collision Objects", default=True,
-                                        description="Bounce off meshes with a Collision modifier (their shape at the first frame; the gap is the rod radius plus the collider's outer thickness, m)")
+                                        description="Bounce off meshes with a Collision modifier (animated ones follow their animation, sampled per frame; the gap is the rod radius plus the collider's outer thickness, m)")
     self_collision: BoolProperty(name="Collisions", default=False,
                                  description="Rods of this bake collide with themselves and each other (frictionless capsules of the rod radius)")
     inextensible: BoolProperty(name="Inextensible", default=True,
@@ -187,13 +230,16 @@ def _read_hair(obj, count):
     return [(world[offsets[i]:offsets[i + 1]], bool(cyclic[i]), None) for i in range(n_curves)]
 
 
+def _collision_objects(context, exclude):
+    return [o for o in context.scene.objects
+            if o.type == "MESH" and o not in exclude and any(m.type == "COLLISION" for m in o.modifiers)]
+
+
 def _collision_meshes(context, exclude):
-    """One :class:`MeshColliders` for every mesh with a Collision modifier (world space, evaluated), or None."""
-    verts, tris, thick = [], [], []
+    """``(MeshColliders, objects)`` for every mesh with a Collision modifier (world space, evaluated), or ``(None, [])``."""
+    verts, tris, thick, objs = [], [], [], []
     offset = 0
-    for o in context.scene.objects:
-        if o.type != "MESH" or o in exclude or not any(m.type == "COLLISION" for m in o.modifiers):
-            continue
+    for o in _collision_objects(context, exclude):
         mesh = bridge.read_mesh(o, space="WORLD", evaluated=True)
         if len(mesh.triangles) == 0:
             continue
@@ -202,20 +248,210 @@ def _collision_meshes(context, exclude):
         offset += len(mesh.positions)
         t = getattr(o.collision, "thickness_outer", 0.0) if o.collision is not None else 0.0
         thick.append(np.full(len(mesh.triangles), float(t)))
+        objs.append(o)
     if not tris:
-        return None
-    return MeshColliders(np.vstack(verts), np.vstack(tris), np.concatenate(thick))
+        return None, []
+    return MeshColliders(np.vstack(verts), np.vstack(tris), np.concatenate(thick)), objs
 
 
-def _twist_turns_per_frame(obj, frames):
-    """Clamp rotation in turns at each frame: the keyframed ``ddg_rod.twist_turns`` if animated, else a linear ramp."""
+def _is_animated(obj):
+    while obj is not None:
+        ad = obj.animation_data
+        if ad is not None and (ad.action is not None or len(ad.drivers) or len(ad.nla_tracks)):
+            return True
+        obj = obj.parent
+    return False
+
+
+def _collider_frames(context, objects, frames):
+    """World vertices ``(F, V, 3)`` of the (animated) collider objects at every frame, evaluated; the scene's
+    current frame is restored. Raises :class:`BakeError` when a collider's vertex count changes."""
+    scene = context.scene
+    current = scene.frame_current
+    out = []
+    try:
+        for f in frames:
+            scene.frame_set(int(f))
+            dg = context.evaluated_depsgraph_get()
+            out.append(np.vstack([bridge.read_mesh(o, space="WORLD", evaluated=True, depsgraph=dg).positions for o in objects]))
+            if len(out[-1]) != len(out[0]):
+                raise BakeError(f"a collision object changes its vertex count at frame {f}; animated colliders must keep their topology")
+    finally:
+        scene.frame_set(current)
+    return np.array(out)
+
+
+def _twist_turns_per_frame(obj, frames, prop="twist_turns"):
+    """Clamp rotation in turns at each frame: the keyframed ``ddg_rod.<prop>`` if animated, else a linear ramp."""
     fcurves = writers._key_fcurves(obj)  # generic: the F-curves of any ID's action (slotted actions included)
-    fc = fcurves.find("ddg_rod.twist_turns") if fcurves is not None else None
+    fc = fcurves.find(f"ddg_rod.{prop}") if fcurves is not None else None
     if fc is not None:
         return np.array([fc.evaluate(f) for f in frames], float)
     f0, f1 = frames[0], frames[-1]
     ramp = np.zeros(len(frames)) if f1 == f0 else (np.asarray(frames, float) - f0) / (f1 - f0)
-    return obj.ddg_rod.twist_turns * ramp
+    return getattr(obj.ddg_rod, prop) * ramp
+
+
+def _point_radii(obj):
+    """Per-spline control-point radii: list of ``(radii (k,), aligned)``; ``aligned`` when they match the
+    points :func:`_read_splines` returns (POLY splines); otherwise they are spread uniformly along the spline."""
+    if obj.type == "CURVES":
+        attr = obj.data.attributes.get("radius")
+        n_pts = len(obj.data.points)
+        r = np.ones(n_pts, np.float32)
+        if attr is not None and attr.domain == "POINT" and len(attr.data) == n_pts:
+            attr.data.foreach_get("value", r)
+        offsets = np.empty(len(obj.data.curves) + 1, np.int32)
+        obj.data.curve_offset_data.foreach_get("value", offsets)
+        return [(r[offsets[i]:offsets[i + 1]].astype(float), True) for i in range(len(offsets) - 1)]
+    out = []
+    for sp in obj.data.splines:
+        pts = sp.points if sp.type in {"POLY", "NURBS"} else sp.bezier_points
+        r = np.empty(len(pts), np.float32)
+        pts.foreach_get("radius", r)
+        out.append((r.astype(float), sp.type == "POLY"))
+    return out
+
+
+def _vertex_radius_scale(rest, closed, radii, aligned, source_points):
+    """Per-vertex radius factors ``(len(rest),)`` resampled like the positions."""
+    if aligned and len(radii) == len(source_points):
+        return resample_values(source_points, radii, len(rest), closed)
+    k = len(radii)
+    if k == 1:
+        return np.full(len(rest), radii[0])
+    q = np.vstack([rest, rest[:1]]) if closed else rest
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    s = s[: len(rest)] / s[-1]
+    knots = np.linspace(0.0, 1.0, k + 1 if closed else k)
+    vals = np.concatenate([radii, radii[:1]]) if closed else radii
+    return np.interp(s, knots, vals)
+
+
+BODY_REST_PROP = "ddg_rod_body_rest"  # on the body object: its world matrix before the bake
+BODY_PREV_ACTION_PROP = "ddg_rod_body_prev_action"
+BODY_ACTION_PROP = "ddg_rod_body_of"  # on the action the bake creates: the body's name
+BODY_LINK_PROP = "ddg_rod_body"  # on the curve: the name of the body it animated
+
+
+def _body_from_object(obj, body, s, rod_index, rest_end):
+    """A :class:`RigidBody` for the mesh ``body`` welded to rod ``rod_index`` (settings ``s`` of curve ``obj``)."""
+    if body.type != "MESH":
+        raise BakeError(f"{obj.name}: the attached body {body.name} is not a mesh")
+    mesh = bridge.read_mesh(body, space="WORLD", evaluated=True)
+    if len(mesh.triangles) == 0:
+        raise BakeError(f"{obj.name}: the attached body {body.name} has no faces")
+    if not np.isfinite(mesh.positions).all():
+        raise BakeError(f"{obj.name}: the attached body {body.name} has NaN coordinates")
+    mw = np.array(body.matrix_world)
+    if s.body_inertia == "MESH":
+        try:
+            m_unit, center, inertia_unit = mesh_mass_properties(mesh.positions, mesh.triangles, 1.0)
+        except ValueError as exc:
+            raise BakeError(f"{obj.name}: attached body {body.name}: {exc}; use Inertia From Box or Sphere") from None
+        volume = m_unit
+    else:
+        local = bridge.read_mesh(body, space="OBJECT", evaluated=True).positions
+        lo, hi = local.min(axis=0), local.max(axis=0)
+        scale = np.linalg.norm(mw[:3, :3], axis=0)
+        size = (hi - lo) * scale
+        if np.any(size <= 0):
+            raise BakeError(f"{obj.name}: the attached body {body.name} is flat (zero size along an axis)")
+        center = bridge.to_world(((lo + hi) / 2)[None], mw)[0]
+        rot = mw[:3, :3] / scale
+        if s.body_inertia == "BOX":
+            volume = float(np.prod(size))
+            inertia_unit = rot @ box_inertia(volume, size) @ rot.T
+        else:
+            radius = float(np.mean(size)) / 2
+            volume = 4.0 / 3.0 * np.pi * radius**3
+            inertia_unit = sphere_inertia(volume, radius)
+    mass = s.body_density * volume if s.body_mass_mode == "DENSITY" else s.body_mass
+    if not (np.isfinite(mass) and mass > 0):
+        raise BakeError(f"{obj.name}: the attached body {body.name} has no mass (zero volume?)")
+    inertia = inertia_unit * (mass / volume)
+    reach = float(np.linalg.norm(mesh.positions - center, axis=1).max())
+    if np.linalg.norm(rest_end - center) > 10 * max(reach, 1e-9):
+        raise BakeError(f"{obj.name}: the attached body {body.name} is far from the rod's {s.attach_end.lower()}; "
+                        "move it to the end of the curve")
+    return RigidBody(rod_index, "start" if s.attach_end == "START" else "end", mass=mass, inertia=inertia,
+                     center=center, drag=s.body_drag, angular_drag=s.body_drag * reach**2)
+
+
+def _remove_body_animation(body) -> int:
+    """Remove the animation a rod bake wrote on ``body`` and put it back where it was; returns 1 if there was one."""
+    if body is None or BODY_REST_PROP not in body:
+        return 0
+    import mathutils
+
+    ad = body.animation_data
+    act = ad.action if ad is not None else None
+    if act is not None and act.get(BODY_ACTION_PROP) == body.name:
+        ad.action = None
+        bpy.data.actions.remove(act)
+    prev = body.get(BODY_PREV_ACTION_PROP)
+    if prev and ad is not None and bpy.data.actions.get(prev) is not None:
+        ad.action = bpy.data.actions[prev]
+    rest = np.array(body[BODY_REST_PROP], float).reshape(4, 4)
+    body.matrix_world = mathutils.Matrix(rest.tolist())
+    for k in (BODY_REST_PROP, BODY_PREV_ACTION_PROP):
+        if k in body:
+            del body[k]
+    return 1
+
+
+def _write_body_animation(body, frames, matrices):
+    """Key ``body``'s location and rotation at ``frames`` from world matrices ``(F, 4, 4)`` in a new action
+    (the user's action is kept and put back by ``object.ddg_rod_clear``)."""
+    import mathutils
+
+    _remove_body_animation(body)
+    body[BODY_REST_PROP] = [float(v) for v in np.array(body.matrix_world).ravel()]
+    ad = body.animation_data or body.animation_data_create()
+    if ad.action is not None:
+        body[BODY_PREV_ACTION_PROP] = ad.action.name
+        ad.action = None
+    action = bpy.data.actions.new(f"{body.name}_ddg_rod_body")
+    action[BODY_ACTION_PROP] = body.name
+    ad.action = action
+    if body.parent is not None:
+        to_basis = (np.array(body.parent.matrix_world) @ np.array(body.matrix_parent_inverse))
+        to_basis = np.linalg.inv(to_basis)
+    else:
+        to_basis = np.eye(4)
+    mode = body.rotation_mode
+    locs, rots = [], []
+    prev_q, prev_e = None, None
+    for M in matrices:
+        loc, q, _ = mathutils.Matrix((to_basis @ M).tolist()).decompose()
+        if prev_q is not None and q.dot(prev_q) < 0:
+            q.negate()
+        prev_q = q.copy()
+        locs.append(tuple(loc))
+        if mode == "QUATERNION":
+            rots.append(tuple(q))
+        elif mode == "AXIS_ANGLE":
+            axis, angle = q.to_axis_angle()
+            rots.append((angle, *axis))
+        else:
+            e = q.to_euler(mode, prev_e) if prev_e is not None else q.to_euler(mode)
+            prev_e = e.copy()
+            rots.append(tuple(e))
+    rot_path = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(mode, "rotation_euler")
+    body.location = locs[0]
+    setattr(body, rot_path, rots[0])
+    body.keyframe_insert("location", frame=frames[0])  # creates the slot and F-curves on every version
+    body.keyframe_insert(rot_path, frame=frames[0])
+    fcurves = writers._key_fcurves(body)
+    interp = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
+    for path, values in (("location", np.array(locs)), (rot_path, np.array(rots))):
+        for i in range(values.shape[1]):
+            fc = fcurves.find(path, index=i)
+            fc.keyframe_points.clear()
+            fc.keyframe_points.add(len(frames))
+            fc.keyframe_points.foreach_set("co", np.column_stack([frames, values[:, i]]).astype(np.float32).ravel())
+            fc.keyframe_points.foreach_set("interpolation", np.full(len(frames), interp, np.int32))
+            fc.update()
 
 
 class _Rod:
@@ -226,33 +462,54 @@ class _Rod:
 
 
 class _RodWriter:
-    """Dispatch each frame's ``(positions, tilt)`` of the whole batch to per-object curve shape-key writers."""
+    """Dispatch each frame's ``(positions, tilt, body poses)`` of the whole batch to per-object curve shape-key
+    writers, and the rigid bodies' poses to object keyframes (written when the bake finishes)."""
 
     def __init__(self):
         self.parts = []  # (CurveShapeKeyWriter, vertex slice, inverse world matrix or None)
+        self.bodies = []  # (curve object, body object, body index, world matrix at t = 0, centre at t = 0)
+        self.body_frames = []
+        self.body_matrices = []
 
     def add(self, writer, sl, inverse):
         self.parts.append((writer, sl, inverse))
 
+    def add_body(self, curve, body, index, matrix0, center0):
+        self.bodies.append((curve, body, index, matrix0, center0))
+
     def write(self, frame, data):
-        positions, tilt = data
+        positions, tilt, poses = data
         for w, sl, inv in self.parts:
             p = positions[sl]
             if inv is not None:
                 p = p @ inv[:3, :3].T + inv[:3, 3]
             w.write(frame, p, tilt[sl])
+        if self.bodies:
+            centers, rotations = poses
+            mats = []
+            for _, _, i, M0, c0 in self.bodies:
+                T = np.eye(4)  # rigid motion: rotate about the initial centre, then move it to the new centre
+                T[:3, :3] = rotations[i]
+                T[:3, 3] = centers[i] - rotations[i] @ c0
+                mats.append(T @ M0)
+            self.body_frames.append(int(frame))
+            self.body_matrices.append(mats)
 
     def finish(self):
         frames = []
         for w, _, _ in self.parts:
             frames = w.finish()
+        if self.bodies and self.body_frames:
+            for k, (curve, body, _, _, _) in enumerate(self.bodies):
+                _write_body_animation(body, np.array(self.body_frames, float), np.array([m[k] for m in self.body_matrices]))
+                curve[BODY_LINK_PROP] = body.name
         return frames
 
 
 def _frames_generator(sim, n):
     for _ in range(n):
         x = sim.step()
-        yield x, sim.vertex_angles()
+        yield x, sim.vertex_angles(), sim.body_poses()
 
 
 class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
@@ -275,12 +532,20 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
         rods, per_rod = [], []
         for obj in targets:
             s = obj.ddg_rod
+            radii = _point_radii(obj) if s.use_point_radius else None
             for i, (pts, closed, local) in enumerate(_read_splines(obj, s.vertex_count)):
                 try:
                     rest = resample_polyline(pts, s.vertex_count, closed)
                 except ValueError as exc:
                     raise BakeError(f"{obj.name}: spline {i}: {exc}") from None
-                rods.append(_Rod(obj, i, rest, closed, local))
+                rod = _Rod(obj, i, rest, closed, local)
+                rod.radius_scale = np.ones(len(rest))
+                if radii is not None and i < len(radii):
+                    scale = _vertex_radius_scale(rest, closed, radii[i][0], radii[i][1], pts)
+                    if not (np.isfinite(scale).all() and np.all(scale > 0)):
+                        raise BakeError(f"{obj.name}: spline {i} has a point radius of zero; Radius per Point needs positive radii")
+                    rod.radius_scale = scale
+                rods.append(rod)
             radius = s.radius
             if s.use_bevel_radius and obj.type == "CURVE" and obj.data.bevel_depth > 0:
                 radius = obj.data.bevel_depth * float(np.mean(np.abs(np.array(obj.matrix_world.to_scale()))))
@@ -303,13 +568,25 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
         closed = [r.closed for r in rods]
         topo = RodTopology.from_counts(counts, closed)
 
-        def per(key):
-            return np.array([params[r.obj.name][key] for r in rods])
+        # per-edge section scale (radius per point): I, J ∝ r⁴, A ∝ r² at a fixed section shape
+        edge_scale = np.concatenate([0.5 * (r.radius_scale + np.roll(r.radius_scale, -1)) if r.closed
+                                     else 0.5 * (r.radius_scale[1:] + r.radius_scale[:-1]) for r in rods])
+        varying = not np.allclose(edge_scale, 1.0)
+
+        def per(key, power=0):
+            base = np.array([params[r.obj.name][key] for r in rods])
+            if not varying or power == 0:
+                return base
+            return base[topo.edge_rod] * (edge_scale**power).reshape((-1,) + (1,) * (base.ndim - 1))
 
         inextensible = lead.inextensible
-        model = RodModel(topo, np.vstack([r.rest for r in rods]), bending_stiffness=per("bending_stiffness"),
-                         twist_stiffness=per("twist_stiffness"), linear_density=per("linear_density"),
-                         stretch_stiffness=None if inextensible else per("stretch_stiffness"),
+        twist = per("twist_stiffness")
+        if varying:  # joints take the mean of their two edges' r⁴
+            s4 = edge_scale**4
+            twist = twist[topo.joint_rod] * 0.5 * (s4[topo.joint_prev_edge] + s4[topo.joint_next_edge])
+        model = RodModel(topo, np.vstack([r.rest for r in rods]), bending_stiffness=per("bending_stiffness", 4),
+                         twist_stiffness=twist, linear_density=per("linear_density", 2),
+                         stretch_stiffness=None if inextensible else per("stretch_stiffness", 2),
                          naturally_straight=np.array([r.obj.ddg_rod.naturally_straight for r in rods]))
         # rings are stress-free as drawn: their rest closing twist is natural twist, spread uniformly
         ring_natural = np.where(topo.closed, model.rest_closing_angle, 0.0)
@@ -322,18 +599,21 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
         dt = 1.0 / (fps * substeps)
         times = np.array([writers.frame_time(scene, f) for f in frames])
         per_object = {obj.name: _twist_turns_per_frame(obj, frames) for obj in targets}
+        per_object_start = {obj.name: _twist_turns_per_frame(obj, frames, "twist_turns_start") for obj in targets}
         angle = 2 * np.pi * np.array([per_object[r.obj.name] for r in rods])  # (R, F) clamp rotation, rad
-        at_end = clamp_end
-        at_start = clamp_start & ~clamp_end
+        angle_start = 2 * np.pi * np.array([per_object_start[r.obj.name] for r in rods])  # (R, F)
+        # the end clamp follows twist_turns; the start clamp twist_turns_start, plus twist_turns when it is the only clamp
+        start_angle = np.where(clamp_start[:, None], angle_start + np.where(clamp_end[:, None], 0.0, angle), 0.0)
+        end_angle = np.where(clamp_end[:, None], angle, 0.0)
 
         def twist_schedule(t):
             if len(times) == 1:
-                a = angle[:, 0]
-            else:  # linear in time between frames, all rods at once
-                i = int(np.clip(np.searchsorted(times, t), 1, len(times) - 1))
-                w = float(np.clip((t - times[i - 1]) / (times[i] - times[i - 1]), 0.0, 1.0))
-                a = (1.0 - w) * angle[:, i - 1] + w * angle[:, i]
-            return np.where(at_start, a, 0.0), np.where(at_end, a, 0.0)
+                return start_angle[:, 0], end_angle[:, 0]
+            # linear in time between frames, all rods at once
+            i = int(np.clip(np.searchsorted(times, t), 1, len(times) - 1))
+            w = float(np.clip((t - times[i - 1]) / (times[i] - times[i - 1]), 0.0, 1.0))
+            return ((1.0 - w) * start_angle[:, i - 1] + w * start_angle[:, i],
+                    (1.0 - w) * end_angle[:, i - 1] + w * end_angle[:, i])
 
         gravity = np.array(scene.gravity) if scene.use_gravity else np.zeros(3)
         use_g = np.array([r.obj.ddg_rod.use_gravity for r in rods])
@@ -343,14 +623,53 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
             gravity = np.zeros(3)
         drag = np.array([r.obj.ddg_rod.damping for r in rods])
         ring_twist = np.array([2 * np.pi * r.obj.ddg_rod.twist_turns if r.closed else 0.0 for r in rods])
-        colliders = _collision_meshes(context, set(targets)) if lead.use_collision_objects else None
-        sim = RodSimulation(model, clamp_start=clamp_start, clamp_end=clamp_end, twist_schedule=twist_schedule,
-                            colliders=colliders, collider_radius=per("radius"),
-                            ring_twist=ring_twist,
-                            contact_radius=per("radius") if lead.self_collision else None,
-                            gravity=gravity, drag=drag, dt=dt, substeps=substeps,
-                            integrator="implicit" if lead.integrator == "IMPLICIT" else "symplectic",
-                            projection="shake" if lead.energy_preserving else "fast")
+        # rigid bodies welded to the first spline's end (§8)
+        bodies, body_links = [], []
+        for obj in targets:
+            s = obj.ddg_rod
+            body = s.attached_object
+            if body is None:
+                continue
+            if body in targets:
+                raise BakeError(f"{obj.name}: the attached body {body.name} is itself a rod")
+            k = next(i for i, r in enumerate(rods) if r.obj is obj)
+            if rods[k].closed:
+                raise BakeError(f"{obj.name}: its first spline is cyclic (a ring has no end to attach {body.name} to)")
+            at_end = s.attach_end == "END"
+            if (at_end and clamp_end[k]) or (not at_end and clamp_start[k]):
+                raise BakeError(f"{obj.name}: the {s.attach_end.lower()} is clamped; unclamp it to attach {body.name}")
+            if any(b is body for _, b in body_links):
+                raise BakeError(f"{body.name} is attached to two rods; a body attaches to one rod end")
+            bodies.append(_body_from_object(obj, body, s, k, rods[k].rest[-1 if at_end else 0]))
+            body_links.append((obj, body))
+            if len([r for r in rods if r.obj is obj]) > 1:
+                self.extra_reports.append(("INFO", f"{obj.name}: {body.name} is attached to the first spline only"))
+        vertex_radius = np.concatenate([params[r.obj.name]["radius"] * r.radius_scale for r in rods])
+        edge_radius = per("radius")[topo.edge_rod] * edge_scale
+        colliders, collider_objs, collider_schedule = None, [], None
+        if lead.use_collision_objects:
+            colliders, collider_objs = _collision_meshes(context, set(targets) | {b for _, b in body_links})
+        if colliders is not None and any(_is_animated(o) for o in collider_objs) and len(frames) > 1:
+            # animated colliders: sample their evaluated vertices per frame, linear in time in between
+            per_frame = _collider_frames(context, collider_objs, frames)
+
+            def collider_schedule(t):
+                i = int(np.clip(np.searchsorted(times, t), 1, len(times) - 1))
+                w = float(np.clip((t - times[i - 1]) / (times[i] - times[i - 1]), 0.0, 1.0))
+                return (1.0 - w) * per_frame[i - 1] + w * per_frame[i]
+
+            colliders.update(per_frame[0])
+        try:
+            sim = RodSimulation(model, clamp_start=clamp_start, clamp_end=clamp_end, twist_schedule=twist_schedule,
+                                colliders=colliders, collider_radius=vertex_radius,
+                                ring_twist=ring_twist,
+                                contact_radius=edge_radius if lead.self_collision else None,
+                                gravity=gravity, drag=drag, dt=dt, substeps=substeps,
+                                integrator="implicit" if lead.integrator == "IMPLICIT" else "symplectic",
+                                projection="shake" if lead.energy_preserving else "fast",
+                                bodies=bodies or None, collider_schedule=collider_schedule)
+        except ValueError as exc:
+            raise BakeError(str(exc)) from None
         # ---- all input is valid: now write
         writer = _RodWriter()
         offset = 0
@@ -371,8 +690,11 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
                 writer.add(writers.CurveShapeKeyWriter(out, PREFIX), sl, None)
                 why = "a hair object" if obj.type == "CURVES" else f"not a POLY curve with {s.vertex_count} points per spline"
                 self.extra_reports.append(("INFO", f"{obj.name} is {why}: baked onto {out.name} (the original is hidden, unchanged)"))
+        for i, (obj, body) in enumerate(body_links):
+            writer.add_body(obj, body, i, np.array(body.matrix_world), bodies[i].center.copy())
         label = "Elastic Rods" if len(targets) > 1 else f"Elastic Rod {targets[0].name}"
-        return BakeJob(label, frames, (sim.x.copy(), sim.vertex_angles()), _frames_generator(sim, len(frames) - 1), writer)
+        return BakeJob(label, frames, (sim.x.copy(), sim.vertex_angles(), sim.body_poses()),
+                       _frames_generator(sim, len(frames) - 1), writer)
 
 
 def _make_copy(obj, polylines, radius):
@@ -433,6 +755,10 @@ def remove_rod_bake(obj) -> int:
     if obj.type == "CURVE":
         removed = writers.remove_shape_keys(obj, PREFIX, drop_lone_basis=True)
     removed += _remove_copy(obj)
+    body_name = obj.get(BODY_LINK_PROP)
+    if body_name:
+        removed += _remove_body_animation(bpy.data.objects.get(body_name))
+        del obj[BODY_LINK_PROP]
     return removed
 
 
@@ -500,6 +826,17 @@ class DDG_PT_rod_physics(bpy.types.Panel):
         col.prop(s, "clamp_start")
         col.prop(s, "clamp_end")
         col.prop(s, "twist_turns")
+        col.prop(s, "twist_turns_start")
+        col.prop(s, "use_point_radius")
+        col.separator()
+        col.prop(s, "attached_object")
+        if s.attached_object is not None:
+            col.prop(s, "attach_end")
+            col.prop(s, "body_mass_mode")
+            col.prop(s, "body_density" if s.body_mass_mode == "DENSITY" else "body_mass")
+            col.prop(s, "body_inertia")
+            col.prop(s, "body_drag")
+        col.separator()
         col.prop(s, "use_gravity")
         col.prop(s, "self_collision")
         col.prop(s, "use_collision_objects")

@@ -11,8 +11,8 @@ transport, Bishop frames, curvature binormal), :mod:`.model` (energy,
 :mod:`.quasistatic` (closed form and Newton for θ), :mod:`.projection`
 (fast manifold projection), :mod:`.simulation` (symplectic Euler and a
 linearly implicit step), :mod:`.cross_section`, :mod:`.resample`,
-:mod:`.contact` (rod–rod and self-contact), :mod:`.analysis` (validation
-measurements).
+:mod:`.contact` (rod–rod and self-contact), :mod:`.rigid` (rigid bodies welded
+to rod ends, §8), :mod:`.analysis` (validation measurements).
 """
 
 from .contact import MeshColliders, contact_candidates, resolve_contacts, segment_closest_points
@@ -21,7 +21,8 @@ from .cross_section import rod_stiffness, section_properties
 from .model import Geometry, RodModel
 from .projection import fast_projection, max_strain
 from .quasistatic import newton_theta, solve_theta, uniform_twist
-from .resample import resample_polyline
+from .resample import resample_polyline, resample_values
+from .rigid import RigidBody, box_inertia, mesh_mass_properties, sphere_inertia
 from .simulation import RodSimulation, wrap_angle
 from .topology import RodTopology
 
@@ -38,6 +39,11 @@ __all__ = [
     "rod_stiffness",
     "section_properties",
     "resample_polyline",
+    "resample_values",
+    "RigidBody",
+    "box_inertia",
+    "sphere_inertia",
+    "mesh_mass_properties",
     "circle_points",
     "out_of_plane_mode_amplitude",
     "michell_threshold",

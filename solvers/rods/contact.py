@@ -138,7 +138,7 @@ def closest_points_on_triangles(p, a, b, c):
 
 
 class MeshColliders:
-    """Static triangle meshes that rods bounce off (Blender's Collision objects).
+    """Triangle meshes that rods bounce off (Blender's Collision objects); :meth:`update` moves them.
 
     ``vertices`` ``(V, 3)`` m and ``triangles`` ``(T, 3)`` of all colliders in
     one soup, ``thickness`` (m, scalar or per triangle ``(T,)``) added to the
@@ -154,13 +154,25 @@ class MeshColliders:
             raise ValueError("a collider needs at least one triangle")
         if not np.isfinite(v).all():
             raise ValueError("collider vertices have NaN or infinite coordinates")
+        a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+        area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        keep = area2 > 1e-20 * max(float(area2.max(initial=0.0)), 1e-300)
+        self.triangles = t[keep]
+        self.n_vertices = len(v)
+        self.thickness = np.broadcast_to(np.asarray(thickness, float), (len(t),))[keep].copy()  # (T,) m
+        self.update(v)
+
+    def update(self, vertices):
+        """Move the colliders: new vertex positions ``(V, 3)`` m, same triangles (animated colliders)."""
+        v = np.asarray(vertices, float).reshape(-1, 3)
+        if len(v) != self.n_vertices:
+            raise ValueError(f"the colliders have {self.n_vertices} vertices, got {len(v)} (their topology changed)")
+        if not np.isfinite(v).all():
+            raise ValueError("collider vertices have NaN or infinite coordinates")
+        t = self.triangles
         self.a, self.b, self.c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
         n = np.cross(self.b - self.a, self.c - self.a)
-        area2 = np.linalg.norm(n, axis=1)
-        keep = area2 > 1e-20 * max(float(area2.max(initial=0.0)), 1e-300)
-        self.a, self.b, self.c = self.a[keep], self.b[keep], self.c[keep]
-        self.thickness = np.broadcast_to(np.asarray(thickness, float), (len(t),))[keep].copy()  # (T,) m
-        self.normal = n[keep] / area2[keep][:, None]
+        self.normal = n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
         self.centroid = (self.a + self.b + self.c) / 3.0
         self.reach = float(np.max(np.linalg.norm(np.stack([self.a, self.b, self.c]) - self.centroid, axis=2)))
         self.tree = cKDTree(self.centroid)

@@ -26,7 +26,8 @@ def max_strain(topo: RodTopology, x, rest_lengths) -> float:
     return float(np.abs(np.linalg.norm(e, axis=1) / rest_lengths - 1.0).max(initial=0.0))
 
 
-def fast_projection(topo: RodTopology, x, inverse_mass, rest_lengths, *, tol=1e-10, max_iter=20, directions_from=None):
+def fast_projection(topo: RodTopology, x, inverse_mass, rest_lengths, *, tol=1e-10, max_iter=20, directions_from=None,
+                    coupling=None):
     """Project positions ``x`` ``(N, 3)`` onto ``|e^j| = |ē^j|``; returns ``(x, iterations, max strain)``.
 
     ``inverse_mass`` ``(N,)`` in 1/kg (0 for fixed vertices); iterates until
@@ -39,6 +40,11 @@ def fast_projection(topo: RodTopology, x, inverse_mass, rest_lengths, *, tol=1e-
     linear and angular momentum exactly; Goldenthal's fast projection
     (``None``) re-evaluates the gradients each iteration and dissipates some
     energy (ch. 6 §10).
+
+    ``coupling``: rigid bodies in the projection's mass metric (ch. 6 §8.1), an
+    object with ``extra_diagonal(x, grad) → (E,)`` (the bodies' mobility on
+    their connection edges) and ``apply(x, lam, grad) → x`` (moves the bodies
+    and their welded vertices); see :class:`~.rigid.ProjectionCoupling`.
     """
     x = np.array(x, float)
     w = np.asarray(inverse_mass, float)
@@ -63,6 +69,8 @@ def fast_projection(topo: RodTopology, x, inverse_mass, rest_lengths, *, tol=1e-
         grad = 2.0 * e / rl[:, None]  # ∂C_j/∂x_head; ∂C_j/∂x_tail = −grad
         dirs = grad if directions_from is None else dir0
         diag = dot(grad, dirs) * (w[head] + w[tail]) * (1.0 + 1e-10)  # regular for redundant (taut, straight) chains
+        if coupling is not None:
+            diag = diag + coupling.extra_diagonal(x, grad)
         diag = np.where(moving, diag, 1.0)
         # edges j and next(j) share vertex head[j] = tail[next(j)]
         upper = -dot(grad, dirs[nxt]) * w[head]
@@ -74,6 +82,8 @@ def fast_projection(topo: RodTopology, x, inverse_mass, rest_lengths, *, tol=1e-
         dx_edge = lam[:, None] * dirs
         dx = scatter_vectors(np.concatenate([head, tail]), np.concatenate([dx_edge, -dx_edge]), topo.n_vertices)
         x -= w[:, None] * dx
+        if coupling is not None:
+            x = coupling.apply(x, lam, grad)
     return x, it, strain
 
 
@@ -91,7 +101,7 @@ def project_velocities(topo: RodTopology, x, v, inverse_mass):
     moving = (w[head] + w[tail]) > 0
     grad = 2.0 * (x[head] - x[tail])
     rate = np.where(moving, dot(grad, v[head] - v[tail]), 0.0)
-    diag = np.where(moving, dot(grad, grad) * (w[head] + w[tail]), 1.0)
+    diag = np.where(moving, dot(grad, grad) * (w[head] + w[tail]) * (1.0 + 1e-10), 1.0)  # regular for taut straight chains
     upper = np.where(moving & moving[nxt], -dot(grad, grad[nxt]) * w[head], 0.0)
     lam = solve_edge_tridiagonal(topo, diag, upper, rate)
     dv_edge = lam[:, None] * grad

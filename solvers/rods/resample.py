@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["resample_polyline"]
+__all__ = ["resample_polyline", "resample_values"]
 
 
 def resample_polyline(points, count: int, closed: bool = False) -> np.ndarray:
@@ -36,3 +36,24 @@ def resample_polyline(points, count: int, closed: bool = False) -> np.ndarray:
         raise ValueError("the curve has zero length")
     target = np.linspace(0.0, s[-1], count, endpoint=not closed)
     return np.column_stack([np.interp(target, s, q[:, c]) for c in range(3)])
+
+
+def resample_values(points, values, count: int, closed: bool = False) -> np.ndarray:
+    """Per-point scalars ``values`` ``(k,)`` of a polyline ``(k, 3)`` at the ``count`` points that
+    :func:`resample_polyline` places (linear in arc length; duplicate points are dropped the same way)."""
+    p = np.asarray(points, float).reshape(-1, 3)
+    v = np.asarray(values, float).reshape(-1)
+    if len(v) != len(p):
+        raise ValueError(f"{len(v)} values for {len(p)} points")
+    if len(p) > 1:
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 0])
+        p, v = p[keep], v[keep]
+    if closed and len(p) > 1 and np.allclose(p[0], p[-1]):
+        p, v = p[:-1], v[:-1]
+    q = np.vstack([p, p[:1]]) if closed else p
+    w = np.concatenate([v, v[:1]]) if closed else v
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    if s[-1] <= 0:
+        raise ValueError("the curve has zero length")
+    target = np.linspace(0.0, s[-1], int(count), endpoint=not closed)
+    return np.interp(target, s, w)

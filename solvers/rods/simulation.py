@@ -46,9 +46,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .contact import contact_candidates, resolve_contacts
+from .frames import cross, material_frames
 from .model import RodModel
 from .projection import fast_projection, max_strain, project_velocities
 from .quasistatic import solve_theta
+from .rigid import BodyState, ProjectionCoupling
 
 __all__ = ["RodSimulation", "wrap_angle"]
 
@@ -91,13 +93,18 @@ class RodSimulation:
     projection_tol : relative edge-length tolerance of the projection.
     theta_tol : Newton tolerance (rad) of the quasistatic frame.
     implicit_weight : scale of h²K in the implicit step (≥ 0.5 keeps it stable; 1 default).
-    contact_radius : capsule radius in m (scalar or ``(R,)``) for rod–rod and self-contact between
+    contact_radius : capsule radius in m (scalar, ``(R,)`` or per edge ``(E,)``) for rod–rod and self-contact between
         non-adjacent edges (:mod:`.contact`); ``None`` disables contact.
     contact_iterations : Jacobi passes of the contact projection per round (two rounds per step,
         each followed by the inextensibility projection).
     colliders : :class:`~.contact.MeshColliders` (static triangle meshes) or ``None``.
-    collider_radius : rod radius in m against colliders (scalar or ``(R,)``); default the
+    collider_radius : rod radius in m against colliders (scalar, ``(R,)``, per edge or per vertex ``(N,)``); default the
         ``contact_radius``, else 0.
+    collider_schedule : ``t ↦ (V, 3)`` collider vertex positions at time t (s) for animated colliders
+        (same triangles); the colliders are moved to the step's end time before contacts are resolved.
+    bodies : list of :class:`~.rigid.RigidBody` welded to rod ends (§8; one per rod end, not at a
+        clamped end), integrated by this simulation (:mod:`.rigid`); gravity acts on them too. With
+        bodies the projection is always ``'fast'`` (the coupled metric of §8.1).
     """
 
     def __init__(self, model: RodModel, positions=None, velocities=None, *, clamp_start=False, clamp_end=False,
@@ -105,7 +112,8 @@ class RodSimulation:
                  ring_twist=0.0, gravity=(0.0, 0.0, 0.0), drag=0.0, dt: float = 1e-3, substeps: int = 1,
                  integrator: str = "implicit", projection_tol: float = 1e-10, theta_tol: float = 1e-10,
                  max_projection_iter: int = 25, projection: str = "fast", implicit_weight: float = 1.0,
-                 contact_radius=None, contact_iterations: int = 4, colliders=None, collider_radius=None):
+                 contact_radius=None, contact_iterations: int = 4, colliders=None, collider_radius=None,
+                 bodies=None, collider_schedule: Callable | None = None):
         topo = model.topology
         self.model = model
         self.topology = topo
@@ -148,20 +156,30 @@ class RodSimulation:
         if contact_radius is None:
             self.contact_radius = None
         else:
-            cr = np.broadcast_to(np.asarray(contact_radius, float), (R,))
+            cr = np.asarray(contact_radius, float)
+            per_edge = cr.shape == (topo.n_edges,) and topo.n_edges != R
+            cr = cr if per_edge else np.broadcast_to(cr, (R,))
             if not np.isfinite(cr).all() or np.any(cr <= 0):
                 raise ValueError("the contact radius must be a positive length in metres")
-            self.contact_radius = cr[topo.edge_rod].copy()  # (E,) m
+            self.contact_radius = cr.copy() if per_edge else cr[topo.edge_rod].copy()  # (E,) m
             # neighbours along a rod always overlap: skip pairs closer than the capsules' reach
             self.contact_exclude = int(np.ceil(2.0 * cr.max() / model.rest_lengths.min())) + 1
         self.contact_iterations = int(contact_iterations)
         self.colliders = colliders
         if colliders is not None:
             cr = collider_radius if collider_radius is not None else (contact_radius if contact_radius is not None else 0.0)
-            cr = np.broadcast_to(np.asarray(cr, float), (R,))
+            cr = np.asarray(cr, float)
+            if cr.shape == (topo.n_edges,) and topo.n_edges != R:  # per edge → per vertex (mean of its edges)
+                cnt = np.bincount(topo.edge_tail, None, N) + np.bincount(topo.edge_head, None, N)
+                cr = (np.bincount(topo.edge_tail, cr, N) + np.bincount(topo.edge_head, cr, N)) / cnt
+            per_vertex = cr.shape == (N,) and N != R
+            cr = cr if per_vertex else np.broadcast_to(cr, (R,))
             if not np.isfinite(cr).all() or np.any(cr < 0):
                 raise ValueError("the collider radius must be a length ≥ 0 in metres")
-            self.collider_radius = cr[topo.vertex_rod].copy()  # (N,) m
+            self.collider_radius = cr.copy() if per_vertex else cr[topo.vertex_rod].copy()  # (N,) m
+        self.collider_schedule = collider_schedule
+        if collider_schedule is not None and colliders is None:
+            raise ValueError("a collider schedule needs colliders")
         self.last_collider_contacts = 0
         self.last_contacts = 0
         self.last_penetration = 0.0
@@ -177,7 +195,28 @@ class RodSimulation:
         prescribed[topo.last_edge[ce]] = True
         self.fixed = fixed
         self.prescribed = prescribed
-        self.inverse_mass = np.where(fixed, 0.0, 1.0 / model.vertex_mass)
+        # rigid bodies welded to rod ends (§8): their two vertices move with the body
+        welded = np.zeros(N, bool)
+        bodies = list(bodies) if bodies is not None else []
+        if bodies:
+            for b in bodies:
+                if not 0 <= int(b.rod) < R:
+                    raise ValueError("a rigid body names a rod that does not exist")
+                if (b.end == "start" and cs[int(b.rod)]) or (b.end == "end" and ce[int(b.rod)]):
+                    raise ValueError(f"rod {int(b.rod)}: its {b.end} is clamped and cannot also carry a rigid body")
+                k = int(b.rod)
+                welded[[fv[k], fv[k] + 1] if b.end == "start" else [lv[k], lv[k] - 1]] = True
+                prescribed[topo.first_edge[k] if b.end == "start" else topo.last_edge[k]] = True
+            # the connection edge's other vertex must be free, else the body is over-constrained
+            e_conn = np.flatnonzero(welded[topo.edge_head] ^ welded[topo.edge_tail])
+            other = np.where(welded[topo.edge_head[e_conn]], topo.edge_tail[e_conn], topo.edge_head[e_conn])
+            if np.any(fixed[other]) or len(np.unique(other)) < len(other):
+                raise ValueError("a rod with a rigid body is too short: it needs a free vertex between the body and the other end")
+            if projection == "shake":
+                projection = "fast"  # the coupled projection of §8.1 uses the current gradients
+                self.projection = projection
+        self.welded = welded
+        self.inverse_mass = np.where(fixed | welded, 0.0, 1.0 / model.vertex_mass)
         self._clamp_origin = x.copy()
         if model.stretch_stiffness is None:
             # start on the constraint manifold: project positions, then remove edge-stretching velocities
@@ -185,6 +224,12 @@ class RodSimulation:
                                            max_iter=self.max_projection_iter)
             if not strain < 1e-6:
                 raise ValueError("the initial positions are too far from the rest edge lengths to be made inextensible")
+        self.bodies = BodyState(bodies, topo, model, x) if bodies else None
+        if self.bodies is not None:  # welded vertices move rigidly with their bodies
+            bv, bw = self.bodies.velocity()
+            wv = self.bodies.vertices
+            v[wv] = bv[:, None, :] + cross(bw[:, None, :], x[wv] - self.bodies.r[:, None, :])
+        if model.stretch_stiffness is None:  # remove edge-stretching velocities (bodies and clamps held)
             v = project_velocities(topo, x, v, self.inverse_mass)
         v[fixed] = 0.0
 
@@ -205,8 +250,12 @@ class RodSimulation:
         self.theta[topo.first_edge] += np.where(cs, self._clamp_twist[0], 0.0)
         self.theta[topo.last_edge] += np.where(ce, self._clamp_twist[1], 0.0)
         self.theta, _ = solve_theta(model, self.geo, self.theta, self.ref_twist, prescribed, tol=theta_tol)
+        if self.bodies is not None:  # the welded material frames, in the body frame (= world at t = 0)
+            m1, _ = material_frames(self.geo.tangents, self.geo.u, self.theta)
+            self.bodies.m1_body = m1[self.bodies.edge].copy()
         self._factor = None
         self._factor_dt = None
+        self._coupling = None
         self.last_projection_iterations = 0
         self.projection_fallbacks = 0
         self.last_strain = max_strain(topo, x, model.rest_lengths) if model.stretch_stiffness is None else None
@@ -249,15 +298,30 @@ class RodSimulation:
         """``{'bend', 'twist', 'stretch', 'kinetic', 'gravity', 'total'}`` in J."""
         e = self.model.energy_terms(self.geo, self.theta, self.ref_twist)
         m = self.model.vertex_mass
-        e["kinetic"] = float(0.5 * np.sum(m * np.einsum("ij,ij->i", self.v, self.v)))
-        e["gravity"] = float(-np.sum(m * (self.x @ self.gravity)))
+        if self.bodies is None:
+            e["kinetic"] = float(0.5 * np.sum(m * np.einsum("ij,ij->i", self.v, self.v)))
+            e["gravity"] = float(-np.sum(m * (self.x @ self.gravity)))
+        else:  # welded vertices belong to the composite bodies (kinetic energy from their momenta)
+            own = ~self.welded
+            b = self.bodies
+            e["kinetic"] = float(0.5 * np.sum((m * np.einsum("ij,ij->i", self.v, self.v))[own]))
+            e["gravity"] = float(-np.sum(m * (self.x @ self.gravity)))
+            e["body_kinetic"] = float(b.kinetic_energy().sum())
+            e["body_gravity"] = float(-np.sum(b.body_mass * (b.body_pose()[0] @ self.gravity)))
+            e["body_work"] = float(-np.sum(b.body_pose()[0] * b.force))  # potential of the constant loads
         e["total"] = sum(e.values())
         return e
 
     def momentum(self):
         """``(linear (3,) kg·m/s, angular about the origin (3,) kg·m²/s)``."""
         mv = self.model.vertex_mass[:, None] * self.v
-        return mv.sum(axis=0), np.cross(self.x, mv).sum(axis=0)
+        if self.bodies is None:
+            return mv.sum(axis=0), np.cross(self.x, mv).sum(axis=0)
+        own = ~self.welded
+        b = self.bodies
+        p = mv[own].sum(axis=0) + b.P.sum(axis=0)
+        ang = np.cross(self.x[own], mv[own]).sum(axis=0) + (np.cross(b.r, b.P) + b.L).sum(axis=0)
+        return p, ang
 
     def stiffness_matrix(self) -> sp.csr_matrix:
         """The constant ``(N, N)`` stiffness K of the implicit step (N/m), see the module docstring."""
@@ -389,8 +453,22 @@ class RodSimulation:
         f = self.forces()
         x_target = self._clamp_positions(t1)
         v_fixed = (x_target - self.x) / h
+        bodies = self.bodies
+        if bodies is not None:
+            # §8.2: the rod's forces on the welded vertices and the torque on the welded material frame
+            dE_dtheta = model.theta_gradient(self.geo, self.theta, self.ref_twist)
+            drag = -(self.vertex_drag[:, None] * self.v) if self.integrator == "symplectic" else None
+            body_force, body_torque = bodies.wrench(self.x, f, dE_dtheta, self.geo.tangents, self.gravity, drag)
         if self.integrator == "symplectic":
             v_new = (self.v + h * f / m[:, None]) / (1.0 + h * self.vertex_drag / m)[:, None]
+            if bodies is not None:
+                bodies.P = bodies.P + h * body_force
+                bodies.L = bodies.L + h * body_torque
+                body_v, body_w = bodies.velocity()
+        elif bodies is not None:
+            v_new, body_v, body_w = self._body_implicit_velocity(h, f, v_fixed, body_force, body_torque)
+            bodies.P = bodies.mass[:, None] * body_v
+            bodies.L = np.einsum("bij,bj->bi", bodies.world_inertia(), body_w)
         else:
             lu = self._implicit_factor(h)
             free = self._free
@@ -405,11 +483,18 @@ class RodSimulation:
         v_new[self.fixed] = v_fixed[self.fixed]
         x_new = self.x + h * v_new
         x_new[self.fixed] = x_target[self.fixed]
+        coupling = None
+        if bodies is not None:
+            bodies.advance(h, body_v, body_w)
+            bodies.place(x_new)
+            coupling = ProjectionCoupling(bodies, topo)
+        self._coupling = coupling
         if model.stretch_stiffness is None:
             x_free = x_new
             x_new, it, strain = fast_projection(topo, x_free, self.inverse_mass, model.rest_lengths,
                                                 tol=self.projection_tol, max_iter=self.max_projection_iter,
-                                                directions_from=self.x if self.projection == "shake" else None)
+                                                directions_from=self.x if self.projection == "shake" else None,
+                                                coupling=coupling)
             if self.projection == "shake" and not (strain < self.projection_tol and np.isfinite(x_new).all()):
                 # SHAKE cannot reach the manifold along the old edge directions (edges turned
                 # too far in one step): fall back to the fast projection for this step
@@ -424,14 +509,144 @@ class RodSimulation:
         if self.contact_radius is not None:
             x_new = self._resolve_contacts(x_new)
         if self.colliders is not None:
+            if self.collider_schedule is not None:
+                self.colliders.update(self.collider_schedule(t1))
             x_new = self._resolve_colliders(x_new)
         if not np.isfinite(x_new).all():
             raise FloatingPointError("the rod simulation became unstable (non-finite positions); use a smaller time step or more substeps")
+        if bodies is not None:  # the projection's corrections of the bodies are impulses (§8.1 velocity update)
+            bodies.P = bodies.P + coupling.impulse_force / h
+            bodies.L = bodies.L + coupling.impulse_torque / h
+            if not (np.isfinite(bodies.P).all() and np.isfinite(bodies.L).all()):
+                raise FloatingPointError("the rigid-body coupling became unstable; use a smaller time step or more substeps")
         self.v = (x_new - self.x) / h
         self.x = x_new
         self._update_frames(t1)
         self.time = t1
         self.steps_done += 1
+
+    def _body_implicit_velocity(self, h, f, v_fixed, body_force, body_torque):
+        """The linearly implicit step (module docstring) with rigid bodies as unknowns (ch. 6 §8).
+
+        The welded vertices move rigidly, ``v_a = V + ω × d_a`` (``T_a = [I, −[d_a]×]``), so the unknowns are
+        the free vertices' velocities, each composite body's ``(V, ω)`` and the constraint multipliers::
+
+            [ A_ff      A_fw T      G_fᵀ   ] [v_f]   [ M v + h f        ]
+            [ Tᵀ A_wf   Tᵀ A_ww T+B  Tᵀ G_wᵀ] [ y ] = [ (P, L) + h (F, τ) ]
+            [ G_f       G_w T        0     ] [ λ ]   [ −C/h             ]
+
+        where ``B = diag(M, I_w) − Σ_a m_a T_aᵀ T_a`` makes the body rows' mass part the composite's, and A is
+        the step's ``M + hD + h²K``. One sparse LU per step. Returns ``(v (N, 3), V (B, 3), ω (B, 3))``.
+
+        Limitation (measured, ``benchmarks/wilberforce.py``): K is the straight-rod stencil on all three
+        coordinates, so on naturally curved rods it also acts as a viscosity ``h·K`` on rigid rotations of the
+        curved parts; a helical spring turning about its axis is then strongly damped (the torsional mode of a
+        Wilberforce pendulum is overdamped at h = 4 ms). Use ``integrator='symplectic'`` for such springs.
+        """
+        from .rigid import skew
+
+        topo, model, bodies = self.topology, self.model, self.bodies
+        N, nb = topo.n_vertices, bodies.n
+        if getattr(self, "_body_A_dt", None) != h:  # A = M + hD + h²K, constant per h; stored as 3×3 blocks
+            K = self.stiffness_matrix().tocoo()
+            diag = model.vertex_mass + h * self.vertex_drag
+            self._body_A = (np.concatenate([np.arange(N), K.row]), np.concatenate([np.arange(N), K.col]),
+                            np.concatenate([diag, (self.implicit_weight * h * h) * K.data])[:, None, None] * np.eye(3))
+            self._body_A_dt = h
+        i, j, blocks = self._body_A
+        free = ~(self.fixed | self.welded)
+        fidx = np.full(N, -1)
+        fidx[free] = np.arange(int(free.sum()))
+        nf = int(free.sum())
+        wv = bodies.vertices.ravel()
+        wb = np.repeat(np.arange(nb), 2)
+        widx = np.full(N, -1)
+        widx[wv] = np.arange(len(wv))
+        d = self.x[wv] - bodies.r[wb]
+        T = np.zeros((len(wv), 3, 6))
+        T[:, :, :3] = np.eye(3)
+        T[:, :, 3:] = -skew(d)
+        nbody = 3 * nf
+        n_unk = nbody + 6 * nb
+        kind = np.where(free, 0, np.where(self.welded, 1, 2))  # free, welded, fixed
+        ki, kj = kind[i], kind[j]
+        rows, cols, vals = [], [], []
+        rhs_top = np.zeros(n_unk)
+        c3 = np.arange(3)
+        c6 = np.arange(6)
+
+        def dofs_free(v):  # (k,) vertices → (k, 3) unknown indices
+            return 3 * fidx[v, None] + c3
+
+        def dofs_body(v):  # (k,) welded vertices → (k, 6)
+            return nbody + 6 * wb[widx[v], None] + c6
+
+        def put(r_idx, c_idx, blk):  # r_idx (k, p), c_idx (k, q), blk (k, p, q)
+            rows.append(np.broadcast_to(r_idx[:, :, None], blk.shape).ravel())
+            cols.append(np.broadcast_to(c_idx[:, None, :], blk.shape).ravel())
+            vals.append(blk.ravel())
+
+        s_ = (ki == 0) & (kj == 0)
+        put(dofs_free(i[s_]), dofs_free(j[s_]), blocks[s_])
+        s_ = (ki == 0) & (kj == 1)
+        put(dofs_free(i[s_]), dofs_body(j[s_]), blocks[s_] @ T[widx[j[s_]]])
+        s_ = (ki == 1) & (kj == 0)
+        put(dofs_body(i[s_]), dofs_free(j[s_]), np.swapaxes(T[widx[i[s_]]], 1, 2) @ blocks[s_])
+        s_ = (ki == 1) & (kj == 1)
+        put(dofs_body(i[s_]), dofs_body(j[s_]), np.swapaxes(T[widx[i[s_]]], 1, 2) @ blocks[s_] @ T[widx[j[s_]]])
+        # couplings into clamped (fixed) vertices go to the right-hand side
+        s_ = (ki == 0) & (kj == 2)
+        np.add.at(rhs_top, dofs_free(i[s_]).ravel(), -np.einsum("kab,kb->ka", blocks[s_], v_fixed[j[s_]]).ravel())
+        s_ = (ki == 1) & (kj == 2)
+        contrib = -np.einsum("kai,kab,kb->ki", T[widx[i[s_]]], blocks[s_], v_fixed[j[s_]])
+        np.add.at(rhs_top, dofs_body(i[s_]).ravel(), contrib.ravel())
+        # body block: composite mass matrix minus the welded vertex masses already in A
+        m6 = np.zeros((nb, 6, 6))
+        m6[:, :3, :3] = bodies.mass[:, None, None] * np.eye(3)
+        m6[:, 3:, 3:] = bodies.world_inertia()
+        mw = model.vertex_mass[wv]
+        np.add.at(m6, wb, -mw[:, None, None] * np.einsum("kai,kaj->kij", T, T))
+        bidx = nbody + 6 * np.arange(nb)[:, None] + c6
+        put(bidx, bidx, m6)
+        m = model.vertex_mass
+        rhs_top[:nbody] += (m[free, None] * self.v[free] + h * f[free]).ravel()
+        rhs_top[nbody:] += np.concatenate([bodies.P + h * body_force, bodies.L + h * body_torque], axis=1).ravel()
+        n_total = n_unk
+        rhs_low = np.zeros(0)
+        if model.stretch_stiffness is None:
+            head, tail = topo.edge_head, topo.edge_tail
+            edges = np.flatnonzero(free[head] | free[tail])
+            e = self.x[head[edges]] - self.x[tail[edges]]
+            rl = model.rest_lengths[edges]
+            grad = 2.0 * e / rl[:, None]
+            C = (np.einsum("ij,ij->i", e, e) - rl**2) / rl
+            rhs_low = -C / h
+            r = n_unk + np.arange(len(edges))
+            for vert, sign in ((head[edges], 1.0), (tail[edges], -1.0)):
+                g = sign * grad
+                kv = kind[vert]
+                s_ = kv == 0
+                put(r[s_, None], dofs_free(vert[s_]), g[s_][:, None, :])
+                put(dofs_free(vert[s_]), r[s_, None], g[s_][:, :, None])
+                s_ = kv == 1
+                gt = np.einsum("ka,kaj->kj", g[s_], T[widx[vert[s_]]])  # (k, 6)
+                put(r[s_, None], dofs_body(vert[s_]), gt[:, None, :])
+                put(dofs_body(vert[s_]), r[s_, None], gt[:, :, None])
+                s_ = kv == 2
+                rhs_low[s_] -= np.einsum("ij,ij->i", g[s_], v_fixed[vert[s_]])
+            ne = len(edges)
+            eps = 1e-10 * 4.0 / model.vertex_mass.mean()
+            rows.append(r)
+            cols.append(r)
+            vals.append(np.full(ne, -eps))
+            n_total = n_unk + ne
+        K = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_total, n_total))
+        sol = spla.splu(K).solve(np.concatenate([rhs_top, rhs_low]))
+        v_new = v_fixed.copy()
+        v_new[free] = sol[:nbody].reshape(nf, 3)
+        y = sol[nbody:n_unk].reshape(nb, 6)
+        v_new[wv] = np.einsum("kij,kj->ki", T, y[wb])
+        return v_new, y[:, :3], y[:, 3:]
 
     def _resolve_contacts(self, x_new):
         """Contact projection (two rounds, each followed by the inextensibility projection)."""
@@ -448,7 +663,8 @@ class RodSimulation:
                 self.last_contacts, self.last_penetration = count, deepest
             if model.stretch_stiffness is None:
                 x_new, _, self.last_strain = fast_projection(topo, x_new, self.inverse_mass, model.rest_lengths,
-                                                             tol=self.projection_tol, max_iter=self.max_projection_iter)
+                                                             tol=self.projection_tol, max_iter=self.max_projection_iter,
+                                                             coupling=self._coupling)
         return x_new
 
     def _resolve_colliders(self, x_new):
@@ -456,14 +672,15 @@ class RodSimulation:
         topo, model = self.topology, self.model
         margin = float(np.abs(x_new - self.x).max(initial=0.0))
         for round_ in range(2):
-            x_new, count, _ = self.colliders.resolve(x_new, ~self.fixed, self.collider_radius, margin)
+            x_new, count, _ = self.colliders.resolve(x_new, ~(self.fixed | self.welded), self.collider_radius, margin)
             if round_ == 0:
                 self.last_collider_contacts = count
             if count == 0:
                 break
             if model.stretch_stiffness is None:
                 x_new, _, self.last_strain = fast_projection(topo, x_new, self.inverse_mass, model.rest_lengths,
-                                                             tol=self.projection_tol, max_iter=self.max_projection_iter)
+                                                             tol=self.projection_tol, max_iter=self.max_projection_iter,
+                                                             coupling=self._coupling)
         return x_new
 
     def _update_frames(self, t1):
@@ -479,6 +696,8 @@ class RodSimulation:
         theta[topo.first_edge] += np.where(self.clamp_start, ts - self._clamp_twist[0], 0.0)
         theta[topo.last_edge] += np.where(self.clamp_end, te - self._clamp_twist[1], 0.0)
         self._clamp_twist = (ts, te)
+        if self.bodies is not None:  # welded material frames follow the bodies (m1 = R·m̄1, §8.1)
+            theta[self.bodies.edge] = self.bodies.welded_material_angle(geo.tangents, geo.u, theta)
         self.geo = geo
         self.theta, _ = solve_theta(model, geo, theta, self.ref_twist, self.prescribed, tol=self.theta_tol)
 
@@ -507,6 +726,12 @@ class RodSimulation:
         s = np.bincount(topo.edge_tail, self.theta, N) + np.bincount(topo.edge_head, self.theta, N)
         c = np.bincount(topo.edge_tail, None, N) + np.bincount(topo.edge_head, None, N)
         return s / c
+
+    def body_poses(self):
+        """``(centres of mass (B, 3) m, rotations (B, 3, 3))`` of the rigid bodies (rotation from their pose at t = 0)."""
+        if self.bodies is None:
+            return np.zeros((0, 3)), np.zeros((0, 3, 3))
+        return self.bodies.body_pose()
 
     def material_directors(self):
         """``(m1, m2)`` ``(E, 3)`` material frame vectors of the current state."""

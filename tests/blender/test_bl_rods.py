@@ -232,3 +232,156 @@ def test_rope_lands_on_a_collision_object(scene):
     z = _key_points(rope, 24)[:, 2]
     assert z.min() > 0.005 + 0.001 - 1e-5  # rod radius + outer thickness above the plane
     assert z.max() < 0.02  # it fell 0.1 m and lies on the plane
+
+
+def test_start_and_end_clamps_twist_on_their_own_schedules(scene):
+    """twist_turns_start turns the start clamp, twist_turns the end clamp (both keyframable); uniform twist between."""
+    scene.frame_start, scene.frame_end = 1, 10
+    n = 20
+    obj = _poly_curve("Twisted", np.c_[np.linspace(0, 1, n), np.zeros(n), np.zeros(n)])
+    s = obj.ddg_rod
+    s.vertex_count = n
+    s.clamp_end = True
+    s.use_gravity = False
+    s.twist_turns = 1.0
+    s.twist_turns_start = -0.5
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    tilt = _key_points(obj, 10, "tilt")
+    assert tilt[0] == pytest.approx(-math.pi, abs=1e-5) and tilt[-1] == pytest.approx(2 * math.pi, abs=1e-5)
+    assert np.allclose(np.diff(tilt)[1:-1], np.diff(tilt)[1], rtol=1e-4)
+    s.keyframe_insert("twist_turns_start", frame=1)
+    s.twist_turns_start = 0.25
+    s.keyframe_insert("twist_turns_start", frame=4)
+    bpy.ops.object.ddg_rod_bake()
+    tilt = _key_points(obj, 10, "tilt")
+    assert tilt[0] == pytest.approx(0.5 * math.pi, abs=1e-5) and tilt[-1] == pytest.approx(2 * math.pi, abs=1e-5)
+    # only the start clamped: twist_turns still drives it, exactly as before twist_turns_start existed
+    s.clamp_end = False
+    obj.animation_data_clear()
+    s.twist_turns_start = 0.0
+    s.twist_turns = 0.5
+    bpy.ops.object.ddg_rod_bake()
+    assert _key_points(obj, 10, "tilt")[0] == pytest.approx(math.pi, abs=1e-5)
+
+
+def test_radius_per_point_scales_stiffness_and_mass(scene):
+    """A stiff cantilever sagging under gravity: doubling every point's radius makes I 16× and the weight 4×,
+    so the tip deflection drops to 1/4 (small deflection, q L⁴/(8EI))."""
+    scene.frame_start, scene.frame_end = 1, 24
+    sags = []
+    for name, r in (("Thin", 1.0), ("Thick", 2.0)):
+        n = 16
+        obj = _poly_curve(name, np.c_[np.linspace(0, 0.3, n), np.zeros(n), np.zeros(n)])
+        radii = np.full(n, r, np.float32)
+        obj.data.splines[0].points.foreach_set("radius", radii)
+        s = obj.ddg_rod
+        s.vertex_count = n
+        s.radius = 0.002
+        s.youngs_modulus = 1e9
+        s.shear_modulus = 4e8
+        s.use_point_radius = True
+        s.damping = 1.0 * r**2
+        assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+        sags.append(-_key_points(obj, 24)[-1, 2])
+        obj.select_set(False)
+    thin, thick = sags
+    span = 0.3 - 0.5 * 0.3 / 15  # the clamped first edge holds the rod from its midpoint on
+    expected = 1000 * math.pi * 0.002**2 * 9.81 * span**4 / (8 * 1e9 * math.pi * 0.002**4 / 4)
+    assert thin == pytest.approx(expected, rel=0.02)
+    assert thick / thin == pytest.approx(0.25, rel=0.03)
+
+
+def _cube(name, center, size):
+    h = size / 2
+    v = [(x, y, z) for x in (-h, h) for y in (-h, h) for z in (-h, h)]
+    f = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(v, [], f)
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.location = center
+    return obj
+
+
+def test_attached_body_is_simulated_keyed_and_cleared(scene):
+    """A horizontal cord clamped at one end with a 0.2 kg cube welded to the other swings down; the cube gets
+    location/rotation keys in a new action (its own action is put back by ddg_rod_clear)."""
+    scene.frame_start, scene.frame_end = 1, 12
+    n = 12
+    cube = _cube("Bob", (0.65, 0, 1), 0.1)
+    cube.rotation_mode = "XYZ"
+    user_action = bpy.data.actions.new("UserScale")
+    cube.animation_data_create().action = user_action
+    obj = _poly_curve("Cord", np.c_[np.linspace(0, 0.6, n), np.zeros(n), np.ones(n)])
+    s = obj.ddg_rod
+    s.vertex_count = n
+    s.attached_object = cube
+    s.body_mass_mode = "DENSITY"
+    s.body_density = 200.0  # 0.2 kg
+    s.body_inertia = "MESH"
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    act = cube.animation_data.action
+    assert act is not None and act is not user_action and act.get("ddg_rod_body_of") == "Bob"
+    scene.frame_set(1)
+    z1 = cube.matrix_world.translation.z
+    scene.frame_set(12)
+    z12 = cube.matrix_world.translation.z
+    tip = _key_points(obj, 12)[-1]
+    assert z1 == pytest.approx(1.0, abs=1e-6)
+    assert z12 < 0.85  # it fell with the cord
+    # the cube stays welded to the cord's last edge: its centre keeps its distance from the tip
+    assert np.linalg.norm(np.array(cube.matrix_world.translation) - (np.array(obj.matrix_world) @ np.r_[tip, 1])[:3]) == pytest.approx(0.05, abs=2e-3)
+    rot = cube.matrix_world.to_3x3()
+    assert abs(rot.determinant() - 1) < 1e-5 and (rot.to_quaternion().angle > 0.2)  # it turned as it swung
+    assert bpy.ops.object.ddg_rod_clear() == {"FINISHED"}
+    assert cube.animation_data.action is user_action
+    assert "ddg_rod_body_rest" not in cube and bpy.data.actions.get("Bob_ddg_rod_body") is None
+    scene.frame_set(12)
+    assert tuple(cube.matrix_world.translation) == pytest.approx((0.65, 0, 1), abs=1e-6)
+
+
+def test_attached_body_bad_input(scene):
+    scene.frame_start, scene.frame_end = 1, 3
+    n = 8
+    flat = bpy.data.objects.new("Sheet", bpy.data.meshes.new("Sheet"))
+    flat.data.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
+    scene.collection.objects.link(flat)
+    obj = _poly_curve("Cord", np.c_[np.linspace(0, 1, n), np.zeros(n), np.zeros(n)])
+    obj.ddg_rod.vertex_count = n
+    obj.ddg_rod.attached_object = flat
+    with pytest.raises(RuntimeError, match="not closed"):
+        bpy.ops.object.ddg_rod_bake()
+    assert obj.data.shape_keys is None and flat.animation_data is None
+    cube = _cube("Bob", (1.05, 0, 0), 0.1)
+    obj.ddg_rod.attached_object = cube
+    obj.ddg_rod.clamp_end = True
+    with pytest.raises(RuntimeError, match="unclamp"):
+        bpy.ops.object.ddg_rod_bake()
+    assert obj.data.shape_keys is None and cube.animation_data is None
+
+
+def test_an_animated_collision_object_lifts_the_rope(scene):
+    """The plane is keyframed from z = 0 (frame 1) to 0.3 m (frame 13): its evaluated vertices are sampled per
+    frame and the rope lying on it rides up with it."""
+    scene.frame_start, scene.frame_end = 1, 13
+    bpy.ops.mesh.primitive_plane_add(size=4, location=(0, 0, 0))
+    plane = bpy.context.object
+    plane.modifiers.new("Collision", "COLLISION")
+    plane.collision.thickness_outer = 0.001
+    plane.keyframe_insert("location", frame=1)
+    plane.location.z = 0.3
+    plane.keyframe_insert("location", frame=13)
+    n = 16
+    rope = _poly_curve("Rope", np.c_[np.linspace(-0.4, 0.4, n), np.zeros(n), np.full(n, 0.0062)])
+    s = rope.ddg_rod
+    s.vertex_count = n
+    s.clamp_start = False
+    scene.frame_set(5)
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    assert scene.frame_current == 5  # the sampling put the frame back
+    z = _key_points(rope, 13)[:, 2]
+    assert z.min() > 0.3 + 0.006 - 1e-4 and z.max() < 0.3 + 0.02
+    scene.frame_set(7)
+    plane_z = plane.matrix_world.translation.z
+    assert _key_points(rope, 7)[:, 2].min() > plane_z + 0.006 - 1e-3  # above the plane half-way up too

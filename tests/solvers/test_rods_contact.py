@@ -1,8 +1,9 @@
 """Rod contact: segment closest points and a rope draped over a clamped bar (ch. 6 §9.2)."""
 
 import numpy as np
+import pytest
 
-from solvers.rods import RodModel, RodSimulation, RodTopology
+from solvers.rods import MeshColliders, RodModel, RodSimulation, RodTopology
 from solvers.rods.contact import contact_candidates, segment_closest_points
 
 
@@ -84,3 +85,26 @@ def test_rope_lands_on_a_collider_mesh():
     assert sim.x[:, 2].min() > 0.004 - 1e-9  # on the ground, radius above it
     assert np.abs(sim.x[:, 2] - 0.004).max() < 1e-3 and np.abs(sim.v).max() < 0.05  # resting
     assert sim.last_strain < 1e-8
+
+
+def test_an_animated_collider_lifts_a_rope():
+    """A floor moving up at 0.5 m/s carries a rope lying on it (collider_schedule, positions per time)."""
+    n = 12
+    rest = np.c_[np.linspace(-0.5, 0.5, n), np.zeros(n), np.full(n, 0.006)]
+    model = RodModel(RodTopology.from_counts([n]), rest, bending_stiffness=1e-4, twist_stiffness=1e-4,
+                     linear_density=0.05, naturally_straight=True)
+    floor = np.array([[-2, -2, 0], [2, -2, 0], [2, 2, 0], [-2, 2, 0]], float)
+    tris = np.array([[0, 1, 2], [0, 2, 3]])
+    col = MeshColliders(floor, tris)
+    sim = RodSimulation(model, colliders=col, collider_radius=0.005, gravity=(0, 0, -9.81), dt=2e-3,
+                        collider_schedule=lambda t: floor + [0, 0, 0.5 * t])
+    for _ in range(200):  # 0.4 s: the floor rises 0.2 m
+        sim.advance()
+    assert np.allclose(sim.x[:, 2], 0.205, atol=2e-3)
+    assert sim.last_collider_contacts == n
+    with pytest.raises(ValueError, match="vertices"):
+        col.update(floor[:3])
+    static = RodSimulation(model, colliders=MeshColliders(floor, tris), collider_radius=0.005, gravity=(0, 0, -9.81), dt=2e-3)
+    for _ in range(50):
+        static.advance()
+    assert np.allclose(static.x[:, 2], 0.005, atol=1e-3)
