@@ -112,6 +112,8 @@ class DDG_MT_object(bpy.types.Menu):
         layout.separator()
         layout.operator("object.ddg_curvature_flow_bake")
         layout.operator("object.ddg_curvature_flow_free")
+        layout.operator("object.ddg_smoke_bake")
+        layout.operator("object.ddg_smoke_clear")
         layout.operator("scene.ddg_bake_all")
 
 

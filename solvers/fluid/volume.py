@@ -68,6 +68,30 @@ steps from random fluxes; with θ = 0.02 it decays, ×0.46 in 20 steps, and the
 rotation keeps 91 % of its energy after 30 steps). ``θ = 1`` is Fig. 6 exactly.
 Either way every new ``Ω`` is a sum over dual loops, so Kelvin's theorem for
 unions of dual faces holds by construction (tested).
+
+Energy limiter (``energy_limiter=True``, default) — measured need: with a fixed
+θ = 0.02 an inviscid, unforced, grid-scale puff (Gaussian jet σ ≈ 1.5 edges, CFL
+0.6, h = 1/24 s) *gains* kinetic energy: ×5.1 in 60 steps on a 12K-tet BCC box,
+×2.7 on a 10K-tet meshed sphere, and the bunny plume (F3's repro, buoyancy only)
+diverges after frame 25 (KE 0.031 → 3.9, CFL 1.8 → 12 by frame 40). Switching the
+ingredients: θ = 0 grows faster (×25), θ = 0.05 decays slowly (×0.91), θ = 0.1
+loses 74 %, Fig. 6 (θ = 1) loses 80 % in 5 steps; the least-squares vertex
+velocity of :mod:`.advection` (with or without tangential walls) instead of the
+volume-averaged Whitney vectors changes nothing (×3.4–3.7); ``exact_dual_vectors``
+grows too (×18). Backtracking through the exactly divergence-free piecewise-constant
+Whitney field is stable on the BCC box (max ×1.02, then ×0.90) but blows up within
+10 steps on the meshed sphere (slivers). So the gain comes from advecting the dual
+loops through a reconstructed field that is not divergence-free (the P1 field has
+‖div u‖ ≈ 15 % of ‖∇u‖ here), with too little of Fig. 6's smoothing to damp it,
+not from the walls or the fallback tets. The limiter: after the advection (before
+forces) the energy ``½‖d1Φ‖²_⋆2`` of the vortical part may not exceed its value
+before the step; θ is raised just as far as needed (one extra Poisson solve when it
+acts; the quadratic ``E(θ)`` is solved exactly, :meth:`VolumeFluid._limit_energy`),
+so the result is still a sum over dual loops (Kelvin holds) and only grid-scale
+smoothing is added. Measured: θ stays 0.03–0.08 on the puffs (KE non-increasing),
+0.02–0.35 in the bunny plume, which then stays bounded (CFL ≤ 2.6 over 60 frames).
+A uniform rescale of ``Ω`` is the last resort if even θ = 1 gains energy (never
+needed in these measurements; ``advection_scale`` reports it).
 """
 
 from __future__ import annotations
@@ -332,6 +356,10 @@ class VolumeFluid:
         and the module docstring.
     fig6_blend : θ in [0, 1], the share of Fig. 6's own quadrature in ``"consistent"`` mode.
     exact_dual_vectors : see :class:`Velocity` / module docstring (default False).
+    energy_limiter : bool (default True) — the advection step may not raise the kinetic
+        energy of the vortical part ``d1Φ`` of the flow (:meth:`advect_vorticity`): θ is raised
+        above ``fig6_blend`` just as far as needed (Fig. 6's own smoothing, so Kelvin still
+        holds exactly), with a uniform rescale of the new ``Ω`` as a last resort.
     solver : ``"direct"`` (one sparse LU of ``L`` with a nested-dissection order),
         ``"cg"`` (Jacobi-preconditioned CG warm-started from the last ``Φ``, stops at
         ``‖LΦ − Ω‖ <= cg_rtol·‖Ω‖``; ``U = d1Φ`` is divergence-free whatever the
@@ -348,7 +376,8 @@ class VolumeFluid:
     """
 
     def __init__(self, mesh, *, viscosity: float = 0.0, solver: str = "auto", cg_rtol: float = 1e-6,
-                 circulation: str = "consistent", exact_dual_vectors: bool = False, fig6_blend: float = 0.02):
+                 circulation: str = "consistent", exact_dual_vectors: bool = False, fig6_blend: float = 0.02,
+                 energy_limiter: bool = True):
         if viscosity < 0 or not np.isfinite(viscosity):
             raise ValueError("viscosity must be a finite number >= 0 (m²/s)")
         if circulation not in ("consistent", "fig6"):
@@ -358,6 +387,10 @@ class VolumeFluid:
         if not 0.0 <= fig6_blend <= 1.0:
             raise ValueError("fig6_blend must be in [0, 1]")
         self.fig6_blend = float(fig6_blend)
+        self.energy_limiter = bool(energy_limiter)
+        self.advection_blend = self.fig6_blend  # θ used by the last advect_vorticity (≥ fig6_blend)
+        self.advection_scale = 1.0  # fallback factor of the last advect_vorticity (1 unless θ = 1 was not enough)
+        self._advected_phi = None
         if solver not in ("direct", "cg", "auto"):
             raise ValueError("solver must be 'direct', 'cg' or 'auto'")
         if solver == "auto":
@@ -648,15 +681,75 @@ class VolumeFluid:
         q = len(self.cx.tets)
         pos, tb, lb = self.backtrack(self.dual_points, np.arange(q), h, vel, self._dual_lam)
         g = self.dual_edge_circulations(pos, vel.at(tb, lb))
+        defect = None
+        theta = 1.0
         if self.circulation == "consistent":
             if self.exact_dual_vectors:
                 g0 = self.dual_edge_circulations(self.dual_points, vel.tet_vectors)
             else:  # precomputed: vertex velocities → trapezoid circulations of the unmoved dual edges
                 g0 = self._rest_circulation @ vel.vertex.ravel()
-            g = g + (1.0 - self.fig6_blend) * ((self.star2 * self.U)[self.interior_faces] - g0)
+            defect = (self.star2 * self.U)[self.interior_faces] - g0
+            theta = self.fig6_blend
+            g = g + (1.0 - theta) * defect
+        om = self.loop_matrix @ g
+        self.advection_blend, self.advection_scale = theta, 1.0
+        if self.energy_limiter:
+            om = self._limit_energy(om, None if defect is None else self.loop_matrix @ defect, theta)
         Om = np.zeros(self.cx.n_edges)
-        Om[self.interior_edges] = self.loop_matrix @ g
+        Om[self.interior_edges] = om
         return Om
+
+    def _vortical_fluxes(self, omega_interior):
+        """``(Φ, d1Φ)`` with ``LΦ = Ω`` on interior edges (no harmonic / inflow part)."""
+        phi = self._solve_L(omega_interior, self.Phi)
+        return phi, self.d1[:, self.interior_edges] @ phi
+
+    def _limit_energy(self, om, defect_loops, theta0):
+        """Energy limiter of the advection step (measured need: see the module docstring).
+
+        ``om`` ``(E_int,)`` is the advected vorticity with blend ``θ0``; ``defect_loops``
+        ``= d1ᵀ(⋆2U − g(c))`` (``None`` in ``"fig6"`` mode), so the vorticity with blend ``θ``
+        is ``om − (θ − θ0)·defect_loops`` and its vortical fluxes ``V(θ) = V0 − (θ − θ0)·VΔ``
+        (``L`` is linear). With ``E(θ) = ½‖V(θ)‖²_⋆2`` and ``E_before = ½‖d1Φ‖²_⋆2`` of the
+        current state, the smallest ``θ ∈ [θ0, 1]`` with ``E(θ) <= E_before`` is taken (a root
+        of the quadratic); if even ``θ = 1`` (Fig. 6) gains energy, the vorticity is scaled
+        by ``sqrt(E_before / E(1))``. The harmonic / inflow parts are ``⋆2``-orthogonal to
+        ``d1Φ`` and not touched. Returns the limited ``om``; sets ``advection_blend`` and
+        ``advection_scale``.
+        """
+        s2 = self.star2
+        v_before = self.d1[:, self.interior_edges] @ self.Phi
+        e_before = 0.5 * float(v_before @ (s2 * v_before))
+        phi0, v0 = self._vortical_fluxes(om)
+        e0 = 0.5 * float(v0 @ (s2 * v0))
+        if e0 <= e_before * (1.0 + 1e-12):
+            self._advected_phi = phi0
+            return om
+        theta = theta0
+        if defect_loops is not None and theta0 < 1.0:
+            phid, vd = self._vortical_fluxes(defect_loops)
+            # E(θ0 + t) = e0 − b t + ½ c t², t = θ − θ0 ∈ [0, 1 − θ0]
+            b = float(v0 @ (s2 * vd))
+            c = float(vd @ (s2 * vd))
+            t_max = 1.0 - theta0
+            disc = b * b - 2.0 * c * (e0 - e_before)
+            if c > 0 and disc >= 0:
+                t = (b - np.sqrt(disc)) / c
+                t = min(max(t, 0.0), t_max)
+            else:
+                t = t_max
+            om = om - t * defect_loops
+            theta = theta0 + t
+            # Φ is linear in Ω: Φ(θ) = Φ0 − t·Φ_Δ
+            phi0, v0 = phi0 - t * phid, v0 - t * vd
+            e0 = 0.5 * float(v0 @ (s2 * v0))
+        scale = 1.0
+        if e0 > e_before * (1.0 + 1e-9) and e0 > 0:
+            scale = float(np.sqrt(e_before / e0))
+            om, phi0, v0 = scale * om, scale * phi0, scale * v0
+        self.advection_blend, self.advection_scale = float(theta), scale
+        self._advected_phi = phi0  # Φ of the returned Ω: step() reuses it (L is linear)
+        return om
 
     # ---------------------------------------------------------------- forces
     def force_fluxes(self, dual_forces):
@@ -696,18 +789,33 @@ class VolumeFluid:
         """Advance by ``h`` seconds (Fig. 6); ``dual_forces`` ``(q, 3)`` body force per dual vertex (m/s²)."""
         t0 = time.perf_counter()
         vel = self.velocity_state() if velocity is None else velocity
+        self._advected_phi = None
         Om = self.advect_vorticity(h, vel)
+        phi_adv, self._advected_phi = self._advected_phi, None
         t1 = time.perf_counter()
+        dOm = None
         if dual_forces is not None:
             F = self.force_fluxes(dual_forces)
-            Om += h * (self.C @ F)
+            dOm = h * (self.C @ F)
+            Om += dOm
             if self.H.shape[1]:
                 self.harmonic_coefficients = self.harmonic_coefficients + h * (self.H.T @ (self.star2 * F))
         t2 = time.perf_counter()
         Om = self.diffuse(Om, h)
         t3 = time.perf_counter()
         self.Omega = Om
-        self.U = self.fluxes_from_vorticity(Om)
+        if phi_adv is not None and self.viscosity == 0.0:
+            # the limiter already solved for the advected Ω: add the force's part only (L is linear)
+            phi = phi_adv if dOm is None else phi_adv + self._solve_L(dOm[self.interior_edges], None)
+            self.Phi = phi
+            U = self.d1[:, self.interior_edges] @ phi
+            if self.H.shape[1]:
+                U = U + self.H @ self.harmonic_coefficients
+            if self.inflow is not None:
+                U = U + self.inflow
+            self.U = U
+        else:
+            self.U = self.fluxes_from_vorticity(Om)
         t4 = time.perf_counter()
         self.time += h
         self.timings = {"advect_vorticity": t1 - t0, "forces": t2 - t1, "viscosity": t3 - t2, "poisson": t4 - t3}

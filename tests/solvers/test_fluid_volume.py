@@ -275,3 +275,47 @@ def test_inflow_outflow_harmonic_field_carries_a_uniform_stream():
     assert _rel(fl.U - exact, exact) < 1e-3  # the stream stays (steady Euler solution)
     with pytest.raises(ValueError, match="sum to zero"):
         fl.set_boundary_flux(np.abs(b))
+
+
+def _jet(centre, amplitude, width):
+    def f(p):
+        w = amplitude * np.exp(-((p - centre) ** 2).sum(axis=1) / width**2)
+        return np.stack([0 * w, 0 * w, w], axis=1)
+    return f
+
+
+@pytest.mark.parametrize("domain", ["box", "sphere"])
+def test_unforced_flow_does_not_gain_energy(domain, box_fluid, sphere_fluid):
+    """Inviscid, unforced puff (a grid-scale Gaussian jet, σ ≈ 1.5 edges, CFL 0.6, h = 1/24 s, 100 steps).
+
+    Measured without the limiter (θ = 2 % fixed): KE ×7.4 (box, CFL → 1.1) and ×1.58 (sphere)
+    within 100 steps — the loop advection through the reconstructed (P1, not divergence-free)
+    velocity gains energy at the grid scale. With the default energy limiter the advection
+    step never raises the energy (θ rises to 3–8 %); measured KE(100)/KE(0) = 0.48 / 0.50.
+    """
+    mesh, centre = (box_fluid.mesh, np.array([0.5, 0.5, 0.3])) if domain == "box" else \
+        (sphere_fluid.mesh, np.array([0.0, 0.0, -0.4]))
+    h = 1 / 24
+    fl = VolumeFluid(mesh)
+    fl.set_velocity_function(_jet(centre, 1.0, 0.15))
+    amplitude = 0.6 / fl.cfl(h)
+    fl.set_velocity_function(_jet(centre, amplitude, 0.15))
+    e0 = fl.kinetic_energy()
+    energies, blends = [e0], []
+    for _ in range(100):
+        fl.step(h)
+        energies.append(fl.kinetic_energy())
+        blends.append(fl.advection_blend)
+        assert fl.advection_scale == 1.0  # the θ ≤ 1 blend was enough: no uniform rescale
+    energies = np.array(energies)
+    assert np.all(np.isfinite(energies))
+    assert np.all(energies[1:] <= energies[:-1] * (1 + 1e-9))  # step by step: no gain at all
+    assert energies.max() / e0 <= 1.0 + 1e-9 and energies[-1] / e0 > 0.3  # bounded, not killed
+    assert fl.fig6_blend <= min(blends) and max(blends) < 0.2  # only a little more Fig. 6 smoothing
+    assert np.abs(fl.divergence()).max() < 1e-12 * np.abs(fl.U).max()
+    if domain == "box":  # the instability the limiter removes (measured ×7.4)
+        raw = VolumeFluid(mesh, energy_limiter=False)
+        raw.set_velocity_function(_jet(centre, amplitude, 0.15))
+        for _ in range(100):
+            raw.step(h)
+        assert raw.kinetic_energy() / e0 > 2.0
