@@ -1,8 +1,8 @@
 """Thin Blender operators: gather inputs, call one solver entry point, write results back."""
 
-from . import bake_all, conformal_uv, curvature, curvature_flow, rods, smoke, willmore
+from . import bake_all, conformal_uv, curvature, curvature_flow, rods, shells, smoke, willmore
 
-MODULES = (curvature, curvature_flow, rods, willmore, bake_all, conformal_uv, smoke)
+MODULES = (curvature, curvature_flow, rods, willmore, bake_all, conformal_uv, shells, smoke)
 CLASSES = tuple(cls for m in MODULES for cls in m.CLASSES)
 
 

@@ -35,3 +35,18 @@ __all__ = [
     "orthotropic_hinge_stiffness",
     "static_solve",
 ]
+
+# dynamics (simulation, integrators, contact, forces)
+from .contact import SelfCollision, ShellColliders  # noqa: E402
+from .forces import WindField, lumped_masses  # noqa: E402
+from .simulation import ShellInputError, ShellSimulation, ShellSimulationError  # noqa: E402
+
+__all__ += [
+    "ShellSimulation",
+    "ShellInputError",
+    "ShellSimulationError",
+    "ShellColliders",
+    "SelfCollision",
+    "WindField",
+    "lumped_masses",
+]

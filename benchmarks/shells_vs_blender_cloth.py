@@ -1,0 +1,195 @@
+"""DDG Shell vs Blender's own Cloth modifier on the same grid, in the same process (course notes ch. 4–5).
+
+    .venv/bin/python benchmarks/shells_vs_blender_cloth.py --grid 40 --frames 48 --scene flag|drape [--substeps K]
+
+Needs the built extension (``make build``; ``$DDG_DIST`` is honoured): it is
+installed into ``build/blender_user_bench_shells`` and enabled, so *ours* runs
+the add-on exactly as a user has it.
+
+Scenes (a 1 m × 1 m sheet of ``--grid`` × ``--grid`` vertices, quads):
+
+* ``flag`` — hanging in the XZ plane, pinned along its x = 0 edge (a vertex
+  group ``pin``), blown by a Wind force field along +X (strength 20, noise 0.5);
+* ``drape`` — horizontal at z = 0.6, falling onto a UV sphere of radius 0.35
+  with a Collision modifier.
+
+Blender: the Cloth modifier at its default settings (quality 5, cotton-like
+defaults), its pin group set to ``pin`` for the flag; timed by stepping the
+scene with ``frame_set`` from ``frame_start`` to ``frame_end`` (the cloth
+cache advances one frame per call), wall time per frame.
+
+Ours: ``operators.shells.build_simulation`` — the very set-up the bake
+operator builds from the scene (pins, wind fields, collision objects,
+cotton defaults, the scene's gravity) — then ``sim.step()`` per frame, wall
+time per frame (writing shape keys excluded; Blender's time excludes drawing
+too). ``converged_deviation``: max vertex distance at the last frame between
+this run and a run with 4× the substeps, over the sheet size (1 m); the
+issue's bar is ≤ 0.01.
+
+Prints one JSON object as the last line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+import blender_session  # noqa: E402
+
+blender_session.isolate(ROOT / "build" / "blender_user_bench_shells")
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+
+SIZE = 1.0  # sheet side, m
+
+
+def grid(n, plane):
+    """``(n², 3)`` vertices and quads of a 1 m square grid in the XY (drape) or XZ (flag) plane."""
+    s = np.linspace(0.0, SIZE, n)
+    a, b = np.meshgrid(s, s, indexing="ij")  # a: first axis (x), b: second
+    if plane == "XZ":
+        v = np.c_[a.ravel(), np.zeros(n * n), 1.5 - b.ravel()]
+    else:
+        v = np.c_[a.ravel() - SIZE / 2, b.ravel() - SIZE / 2, np.full(n * n, 0.6)]
+    idx = np.arange(n * n).reshape(n, n)
+    quads = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
+    return v, quads
+
+
+def mesh_object(name, verts, quads):
+    me = bpy.data.meshes.new(name)
+    me.from_pydata(verts.tolist(), [], quads.tolist())
+    me.update()
+    obj = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def build_scene(n, frames, scene_kind):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, frames
+    scene.render.fps, scene.render.fps_base = 24, 1.0
+    verts, quads = grid(n, "XZ" if scene_kind == "flag" else "XY")
+    objs = {}
+    for name in ("BlenderCloth", "DDGShell"):
+        obj = mesh_object(name, verts, quads)
+        if scene_kind == "flag":
+            vg = obj.vertex_groups.new(name="pin")
+            vg.add([int(i) for i in np.flatnonzero(verts[:, 0] < 1e-9)], 1.0, "REPLACE")
+        objs[name] = obj
+    if scene_kind == "flag":
+        wind = bpy.data.objects.new("Wind", None)
+        scene.collection.objects.link(wind)
+        wind.empty_display_type = "SINGLE_ARROW"
+        bpy.context.view_layer.objects.active = wind
+        with bpy.context.temp_override(object=wind, active_object=wind):
+            bpy.ops.object.forcefield_toggle()
+        wind.field.type = "WIND"
+        wind.field.strength = 20.0
+        wind.field.noise = 0.5
+        wind.location = (-1.0, 0.0, 1.0)
+        wind.rotation_euler = (0.0, np.pi / 2, 0.0)  # local +Z → world +X
+    else:
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=0.35, location=(0, 0, 0), segments=32, ring_count=16)
+        sphere = bpy.context.object
+        sphere.name = "Sphere"
+        sphere.modifiers.new("Collision", "COLLISION")
+    cloth = objs["BlenderCloth"].modifiers.new("Cloth", "CLOTH")
+    cloth.point_cache.frame_start, cloth.point_cache.frame_end = 1, frames
+    if scene_kind == "flag":
+        cloth.settings.vertex_group_mass = "pin"
+    s = objs["DDGShell"].ddg_shell
+    s.enabled = True
+    if scene_kind == "flag":
+        s.pin_group = "pin"
+    bpy.context.view_layer.update()
+    return scene, objs, cloth
+
+
+def time_blender(scene, obj, frames):
+    scene.frame_set(1)
+    dg = bpy.context.evaluated_depsgraph_get()
+    t0 = time.perf_counter()
+    for f in range(2, frames + 1):
+        scene.frame_set(f)
+    elapsed = time.perf_counter() - t0
+    ev = obj.evaluated_get(dg)
+    me = ev.to_mesh()
+    co = np.empty(3 * len(me.vertices), np.float32)
+    me.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    scene.frame_set(1)
+    return 1000.0 * elapsed / (frames - 1), co.reshape(-1, 3)
+
+
+def time_ours(shells_op, obj, frames, substeps):
+    obj.ddg_shell.substeps = substeps
+    t_setup = time.perf_counter()
+    setup = shells_op.build_simulation(bpy.context, obj)
+    t_setup = time.perf_counter() - t_setup
+    sim = setup.sim
+    t0 = time.perf_counter()
+    x = None
+    for _ in range(frames - 1):
+        x = sim.step()
+    elapsed = time.perf_counter() - t0
+    if not np.isfinite(x).all():
+        raise SystemExit(f"our simulation produced NaN at {substeps} substeps")
+    return 1000.0 * elapsed / (frames - 1), np.asarray(x, float), t_setup, getattr(sim, "stats", None)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grid", type=int, default=40, help="vertices per side (N×N)")
+    ap.add_argument("--frames", type=int, default=48)
+    ap.add_argument("--scene", choices=("flag", "drape"), default="flag")
+    ap.add_argument("--substeps", type=int, default=0, help="our substeps per frame (0: the operator's default)")
+    ap.add_argument("--skip-blender", action="store_true", help="time only ours (for quick tuning)")
+    args = ap.parse_args()
+    if args.frames < 2:
+        raise SystemExit("--frames must be at least 2")
+    module = blender_session.install_and_enable()
+    import importlib
+
+    shells_op = importlib.import_module(f"{module}.operators.shells")
+    scene, objs, cloth = build_scene(args.grid, args.frames, args.scene)
+    substeps = args.substeps or objs["DDGShell"].ddg_shell.substeps
+    load_before = os.getloadavg()[0]
+    blender_ms = None
+    if not args.skip_blender:
+        blender_ms, _ = time_blender(scene, objs["BlenderCloth"], args.frames)
+    ours_ms, x, setup_s, stats = time_ours(shells_op, objs["DDGShell"], args.frames, substeps)
+    _, x_fine, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, 4 * substeps)
+    deviation = float(np.linalg.norm(x - x_fine, axis=1).max() / SIZE)
+    result = {
+        "verts": args.grid * args.grid,
+        "scene": args.scene,
+        "frames": args.frames,
+        "ours_ms_per_frame": round(ours_ms, 2),
+        "blender_ms_per_frame": None if blender_ms is None else round(blender_ms, 2),
+        "substeps": substeps,
+        "converged_deviation": round(deviation, 5),
+        "ours_setup_s": round(setup_s, 3),
+        "blender_version": bpy.app.version_string,
+        "blender_cloth_quality": cloth.settings.quality,
+        "model": objs["DDGShell"].ddg_shell.model,
+        "integrator": objs["DDGShell"].ddg_shell.integrator,
+        "loadavg_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
+    }
+    if isinstance(stats, dict):
+        result["ours_stats"] = {k: v for k, v in stats.items() if isinstance(v, (int, float, str))}
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,187 @@
+"""Shell contact (course notes ch. 5 §6.1): closest points, ground, collider meshes (static, animated,
+open), Coulomb friction on a slope, self-collision."""
+
+import numpy as np
+import pytest
+
+from mesh_factory import grid_disk, icosphere
+from solvers.shells import ShellMaterial
+from solvers.shells.contact import ShellColliders, closest_points_barycentric, subdivide_large_triangles
+from solvers.shells.simulation import ShellInputError, ShellSimulation
+
+SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
+LIMP = ShellMaterial.from_rigidities(0.1, 1.0e-7, 200.0, 0.3)  # cloth that barely resists bending
+
+
+def sheet(n=8, size=1.0, z=0.0, centre=False):
+    v, f = grid_disk(n - 1, size)
+    if centre:
+        v[:, :2] -= 0.5 * size
+    v[:, 2] += z
+    return v, f
+
+
+def test_closest_points_match_dense_sampling():
+    rng = np.random.default_rng(0)
+    a, b, c = (rng.standard_normal((200, 3)) for _ in range(3))
+    p = 2.0 * rng.standard_normal((200, 3))
+    q, w = closest_points_barycentric(p, a, b, c)
+    assert np.all(w >= -1e-12) and np.allclose(w.sum(axis=1), 1.0)
+    assert np.allclose(q, w[:, :1] * a + w[:, 1:2] * b + w[:, 2:] * c)
+    s = np.linspace(0, 1, 61)
+    uu, vv = np.meshgrid(s, s)
+    keep = uu + vv <= 1
+    uu, vv = uu[keep], vv[keep]
+    samples = a[:, None] + uu[None, :, None] * (b - a)[:, None] + vv[None, :, None] * (c - a)[:, None]
+    best = np.linalg.norm(samples - p[:, None], axis=2).min(axis=1)
+    d = np.linalg.norm(p - q, axis=1)
+    assert np.all(d <= best + 1e-12)
+    assert np.all(d >= best - 0.05 * np.linalg.norm(b - a, axis=1))
+
+
+def test_subdivision_keeps_the_surface_and_maps_animation():
+    v = np.array([[0.0, 0, 0], [4, 0, 0], [0, 4, 0]])
+    W, f, parent = subdivide_large_triangles(v, [[0, 1, 2]], 1.0)
+    p = W @ v
+    e = np.stack([p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 1]], p[f[:, 0]] - p[f[:, 2]]], 1)
+    assert np.linalg.norm(e, axis=2).max() <= 1.0 + 1e-12
+    area = 0.5 * np.linalg.norm(np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), axis=1)
+    assert area.sum() == pytest.approx(8.0, rel=1e-12) and np.all(parent == 0)
+    moved = v + [0, 0, 1.0]
+    assert np.allclose(W @ moved, p + [0, 0, 1.0])
+
+
+def test_sheet_dropped_on_the_ground_rests_above_it():
+    v, f = sheet(8, 1.0, z=0.3)
+    sim = ShellSimulation(v, f, material=SOFT, ground_height=0.0, collision_thickness=0.005, friction=0.5,
+                          air_damping=1.0, frame_dt=1 / 24, substeps=2)
+    lowest = []
+    for _ in range(24):
+        lowest.append(sim.step()[:, 2].min())
+    assert min(lowest) >= 0.005 - 1e-6  # never below the thickness
+    assert sim.x[:, 2].max() < 0.02  # it has landed and lies flat
+    assert np.abs(sim.v).max() < 0.05
+    assert sim.stats["ground_contacts"] > 0
+
+
+def test_cloth_draped_on_a_sphere_stays_outside():
+    sv, sf = icosphere(2, 0.3)
+    colliders = ShellColliders(sv, sf, thickness=0.002)
+    v, f = sheet(12, 1.2, z=0.4, centre=True)
+    thick = 0.004
+    # backward Euler: Newmark (¼, ½) gains energy on this coarse, soft, strongly compressed drape
+    # (measured: kinetic energy 0.01 J → 20 J within 18 frames; average acceleration is only
+    # unconditionally stable for linear problems)
+    sim = ShellSimulation(v, f, material=SOFT, colliders=colliders, collision_thickness=thick, friction=0.3,
+                          air_damping=0.5, frame_dt=1 / 24, substeps=2, integrator="BACKWARD_EULER",
+                          newton_tol=1e-5)
+    for _ in range(18):
+        x = sim.step()
+        r = np.linalg.norm(x, axis=1)
+        # the icosphere's flat faces lie inside its circumsphere: inside by at most the sagitta
+        assert r.min() >= 0.3 * np.cos(0.2) + 0.002 + thick - 1e-6
+    assert sim.stats["collisions_resolved"] > 0
+    centre = np.argmin(np.linalg.norm(v[:, :2], axis=1))
+    assert np.linalg.norm(x[centre]) == pytest.approx(0.3 + 0.006, abs=0.01)  # resting on the top
+    assert np.linalg.norm(x[centre, :2]) < 0.1  # and it did not slide off
+    assert x[:, 2].min() < 0.2  # the rest hangs down around it
+
+
+def _slope(angle, mu):
+    """A 4 m × 4 m inclined plane (two triangles, rising along +x by ``angle``)."""
+    c, s = np.cos(angle), np.sin(angle)
+    pv = np.array([[-2 * c, -2, -2 * s], [2 * c, -2, 2 * s], [2 * c, 2, 2 * s], [-2 * c, 2, -2 * s]])
+    return ShellColliders(pv, [[0, 1, 2], [0, 2, 3]], thickness=0.0, friction=mu)
+
+
+@pytest.mark.parametrize("mu,slides", [(0.0, True), (0.8, False)])
+def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
+    angle = np.radians(20.0)  # tan = 0.36
+    v, f = sheet(4, 0.3, centre=True)
+    c, s = np.cos(angle), np.sin(angle)
+    thick = 0.003
+    normal = np.array([-s, 0.0, c])
+    x0 = np.stack([v[:, 0] * c, v[:, 1], v[:, 0] * s], 1) + (thick + 1e-4) * normal  # lying on the slope
+    sim = ShellSimulation(x0, f, material=SOFT, colliders=_slope(angle, mu), collision_thickness=thick,
+                          frame_dt=1 / 24, substeps=2)
+    for _ in range(24):
+        sim.step()
+    moved = (sim.x - x0).mean(axis=0)
+    downhill = -np.array([c, 0.0, s])
+    travel = float(moved @ downhill)
+    if slides:
+        expect = 0.5 * 9.81 * np.sin(angle) * sim.time ** 2  # frictionless: g sin α t²/2
+        assert travel == pytest.approx(expect, rel=0.05)
+    else:
+        assert abs(travel) < 2e-3
+    gap = (sim.x - x0) @ normal
+    assert gap.min() > -1e-3  # it stays on the slope
+
+
+def test_open_collider_leaves_vertices_behind_it_alone_and_catches_crossings():
+    plane = ShellColliders(np.array([[-5.0, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]]), [[0, 1, 2], [0, 2, 3]])
+    v, f = sheet(5, 0.4, z=-0.2, centre=True)  # under the plane: falls away freely
+    sim = ShellSimulation(v, f, material=SOFT, colliders=plane, frame_dt=1 / 24, substeps=1)
+    sim.step()
+    assert sim.stats["collisions_resolved"] == 0
+    above, _ = sheet(5, 0.4, z=0.05, centre=True)
+    fast = np.zeros_like(above)
+    fast[:, 2] = -3.0  # crosses the plane within one step
+    sim = ShellSimulation(above, f, material=SOFT, colliders=plane, initial_velocities=fast,
+                          collision_thickness=0.002, frame_dt=1 / 24, substeps=1)
+    sim.step()
+    assert sim.x[:, 2].min() >= 0.002 - 1e-9
+    assert sim.v[:, 2].min() >= -1e-9  # the normal velocity into the plane is gone (inelastic)
+
+
+def test_animated_collider_lifts_the_sheet():
+    plate_v = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+    plate = ShellColliders(plate_v, [[0, 1, 2], [0, 2, 3]], thickness=0.0)
+    times = np.array([0.0, 1.0])
+    track = np.stack([plate_v, plate_v + [0, 0, 0.5]])
+    v, f = sheet(5, 0.5, z=0.003, centre=True)
+    sim = ShellSimulation(v, f, material=SOFT, colliders=plate, collider_track=(times, track),
+                          collision_thickness=0.003, frame_dt=1 / 24, substeps=2)
+    for _ in range(24):
+        sim.step()
+    assert sim.x[:, 2].min() >= 0.5 + 0.003 - 1e-6
+    assert sim.x[:, 2].max() < 0.5 + 0.02
+    with pytest.raises(ShellInputError, match="collider_track"):
+        ShellSimulation(v, f, material=SOFT, colliders=plate, collider_track=(times, track[:, :3]))
+
+
+def test_self_collision_keeps_a_folded_sheet_from_passing_through_itself():
+    """A strip folded over itself (the upper half 10 cm above the pinned lower half, joined by one
+    vertical row of edges at their rest length) falls under gravity: without self-collision it passes
+    through the lower half, with it the upper layer stays above."""
+    n = 11
+    v, f = grid_disk(n - 1, 1.0)  # spacing 0.1
+    lower = v[:, 0] <= 0.5 + 1e-9
+    right = ~lower
+    x0 = v.copy()
+    x0[right, 0] = 1.1 - v[right, 0]  # column 0.6 goes to 0.5, right above column 0.5
+    x0[right, 2] = 0.1
+
+    def run(self_collision):
+        sim = ShellSimulation(v, f, material=LIMP, initial_vertices=x0, pinned=lower, self_collision=self_collision,
+                              collision_thickness=0.004, air_damping=1.0, frame_dt=1 / 24, substeps=2,
+                              integrator="BACKWARD_EULER", newton_tol=1e-6)
+        for _ in range(18):
+            sim.step()
+        return sim
+
+    through = run(False)
+    kept = run(True)
+    over = right & (x0[:, 0] < 0.45)  # upper-layer vertices that lie over the lower half
+    assert through.x[over, 2].min() < -0.02
+    assert kept.x[over, 2].min() >= 0.004 - 1e-3
+    assert kept.stats["self_collisions_resolved"] > 0
+
+
+def test_collider_input_is_checked():
+    with pytest.raises(ValueError):
+        ShellColliders(np.zeros((3, 3)) * np.nan, [[0, 1, 2]])
+    with pytest.raises(ValueError):
+        ShellColliders(np.eye(3), [[0, 1, 5]])
+    with pytest.raises(ValueError):
+        ShellColliders(np.eye(3), [[0, 1, 2]], thickness=-1.0)

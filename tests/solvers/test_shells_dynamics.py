@@ -1,0 +1,360 @@
+"""Shell dynamics (course notes ch. 4 §4–5, ch. 5 §6, §8, ch. 12): integrators, conservation, pins,
+damping, wind, plasticity, the prefactored inexact Newton and its exact fallback, bad input."""
+
+import numpy as np
+import pytest
+
+from mesh_factory import grid_disk
+from solvers.shells import (CubicShellBending, DiscreteShellBending, EdgeSpringMembrane, ShellEnergy,
+                            ShellMaterial)
+from solvers.shells.forces import (WindField, bending_damping_forces, bending_damping_matrix,
+                                   isotropic_damping_matrix, lumped_masses, wind_forces)
+from solvers.shells.integrators import best_rotation
+from solvers.shells.simulation import ShellInputError, ShellSimulation, ShellSimulationError, interpolate_track
+
+# a soft, light sheet: stretch rigidity 200 N/m, bending rigidity 1e-4 N·m, 0.1 kg/m²
+SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
+
+
+def sheet(n=8, size=1.0, z=0.0):
+    v, f = grid_disk(n - 1, size)
+    v[:, 2] += z
+    return v, f
+
+
+def test_lumped_masses_are_a_third_of_the_incident_area():
+    v, f = sheet(5, 2.0)
+    m = lumped_masses(v, f, 0.3)
+    assert m.sum() == pytest.approx(0.3 * 4.0, rel=1e-13)
+    corner = np.flatnonzero((v[:, 0] == 0) & (v[:, 1] == 0))[0]
+    h = 0.5
+    # corner (0,0) is where the quad's diagonal starts: it touches both triangles (h²/2 each)
+    assert m[corner] == pytest.approx(0.3 * 2 * (h * h / 2) / 3, rel=1e-12)
+    other = np.flatnonzero((v[:, 0] == 2.0) & (v[:, 1] == 0))[0]  # touches one triangle
+    assert m[other] == pytest.approx(0.3 * (h * h / 2) / 3, rel=1e-12)
+
+
+@pytest.mark.parametrize("integrator", ["NEWMARK", "EXPLICIT"])
+def test_free_fall_is_exact(integrator):
+    v, f = sheet(6, 1.0, z=3.0)
+    sim = ShellSimulation(v, f, material=SOFT, air_damping=0.0, integrator=integrator, frame_dt=1 / 24,
+                          substeps=2 if integrator == "NEWMARK" else 20)
+    frames = list(sim.iter_frames(24))
+    t = sim.time
+    assert t == pytest.approx(1.0, rel=1e-12)
+    drop = 0.5 * 9.81 * t * t
+    err = np.abs(frames[-1][:, 2] - (3.0 - drop)).max()
+    assert err <= 1e-9 * drop
+    assert np.abs(frames[-1][:, :2] - v[:, :2]).max() <= 1e-12
+    assert np.abs(sim.v[:, 2] + 9.81 * t).max() <= 1e-9 * 9.81 * t
+
+
+def _spinning_state(v, seed=0, bump=0.05, spin=(0.3, -0.2, 1.0), wobble=0.2):
+    rng = np.random.default_rng(seed)
+    x = v.copy()
+    x[:, 2] += bump * np.sin(np.pi * v[:, 0]) * np.sin(np.pi * v[:, 1])
+    c = x.mean(axis=0)
+    vel = np.cross(np.asarray(spin, float), x - c) + wobble * rng.standard_normal(v.shape)
+    return x, vel
+
+
+def _invariants(sim):
+    return (sim.kinetic_energy() + sim.energy.energy(sim.x), sim.linear_momentum(), sim.angular_momentum())
+
+
+def test_plate_ibm_newmark_conserves_energy_and_momenta_exactly():
+    """Linear forces (flat rest IBM): Newmark (¼, ½) is the implicit midpoint rule, which keeps every
+    quadratic invariant — energy and angular momentum — and linear momentum (ch. 5 §8, ch. 12)."""
+    v, f = sheet(8)
+    energy = ShellEnergy([CubicShellBending(v, f, 2e-3)])
+    x0, v0 = _spinning_state(v)
+    sim = ShellSimulation(v, f, material=SOFT, energy=energy, initial_vertices=x0, initial_velocities=v0,
+                          gravity=(0, 0, 0), frame_dt=0.01, substeps=1)
+    E0, P0, L0 = _invariants(sim)
+    assert abs(sim.energy.energy(x0)) > 0.01 * sim.kinetic_energy()  # the bending really is exercised
+    for _ in range(1000):
+        sim.step()
+    E1, P1, L1 = _invariants(sim)
+    pscale = float(np.sum(sim.masses[:, None] * np.abs(v0)))
+    lscale = float(np.linalg.norm(L0))
+    assert abs(E1 - E0) <= 1e-10 * E0
+    assert np.abs(P1 - P0).max() <= 1e-10 * pscale
+    assert np.abs(L1 - L0).max() <= 1e-10 * lscale
+    assert sim.stats["jacobian_refactorisations"] == 0  # the constant Jacobian is exact here
+    assert sim.stats["unconverged_steps"] == 0
+
+
+@pytest.mark.parametrize("bending", ["DISCRETE", "CUBIC"])
+def test_nonlinear_shell_conserves_linear_momentum_and_bounds_energy(bending):
+    v, f = sheet(7)
+    # curved rest shape for the cubic shell (the cubic term is on)
+    rest = v.copy()
+    if bending == "CUBIC":
+        rest[:, 2] = 0.25 * (v[:, 0] - 0.5) ** 2
+    cls = DiscreteShellBending if bending == "DISCRETE" else CubicShellBending
+    energy = ShellEnergy([EdgeSpringMembrane(rest, f, 20.0), cls(rest, f, 1e-3)])
+    x0, v0 = _spinning_state(rest, seed=1, bump=0.03, wobble=0.05)
+    sim = ShellSimulation(rest, f, material=SOFT, energy=energy, initial_vertices=x0, initial_velocities=v0,
+                          gravity=(0, 0, 0), frame_dt=0.01, substeps=1, newton_tol=1e-10)
+    E0, P0, L0 = _invariants(sim)
+    energies, drift = [], []
+    for _ in range(200):
+        sim.step()
+        E, P, L = _invariants(sim)
+        energies.append(E)
+        drift.append(np.abs(L - L0).max() / np.linalg.norm(L0))
+        pscale = float(np.sum(sim.masses[:, None] * np.abs(sim.v)))
+        assert np.abs(P - P0).max() <= 1e-12 * pscale  # measured ≤ 7e-14 relative
+    energies = np.array(energies)
+    # measured (n = 7, h = 0.01, 200 steps): energy within 0.07 % (discrete) / 0.14 % (cubic), angular
+    # momentum drift 3.6e-4 / 6.9e-4 relative; asserted with margin
+    assert np.abs(energies / E0 - 1).max() < 0.03
+    assert max(drift) < 3e-3
+    assert sim.stats["unconverged_steps"] == 0
+
+
+def test_pinned_vertices_follow_their_track():
+    v, f = sheet(6)
+    pinned = v[:, 0] == 0.0
+    k = int(pinned.sum())
+    times = np.array([0.0, 0.5, 1.0])
+    start = v[pinned]
+    track = np.stack([start, start + [0.0, 0.0, 0.3], start + [0.2, 0.0, 0.3]])
+    sim = ShellSimulation(v, f, material=SOFT, pinned=pinned, pin_track=(times, track), frame_dt=0.05, substeps=2)
+    for frame in range(1, 21):
+        x = sim.step()
+        expect = interpolate_track(times, track, frame * 0.05)
+        assert np.abs(x[pinned] - expect).max() <= 1e-12
+    assert x[pinned][0] == pytest.approx(start[0] + [0.2, 0.0, 0.3], abs=1e-12)
+    assert np.isfinite(sim.x).all() and (sim.x[~pinned, 2] < 0.3).any()  # the rest hangs under gravity
+    with pytest.raises(ShellInputError):
+        ShellSimulation(v, f, material=SOFT, pinned=pinned, pin_track=(times, track[:, :k - 1]))
+
+
+def test_all_pinned_is_allowed_and_moves_rigidly():
+    v, f = sheet(4)
+    times = np.array([0.0, 1.0])
+    track = np.stack([v, v + [1.0, 0.0, 0.0]])
+    sim = ShellSimulation(v, f, material=SOFT, pinned=np.ones(len(v), bool), pin_track=(times, track),
+                          frame_dt=0.25, substeps=1)
+    x = list(sim.iter_frames(4))[-1]
+    assert np.abs(x - (v + [1.0, 0, 0])).max() <= 1e-12
+
+
+def test_air_damping_gives_the_terminal_velocity():
+    v, f = sheet(4)
+    c = 5.0
+    sim = ShellSimulation(v, f, material=SOFT, air_damping=c, frame_dt=0.1, substeps=1)
+    for _ in range(60):
+        sim.step()
+    assert np.abs(sim.v[:, 2] + 9.81 / c).max() <= 1e-6 * 9.81 / c
+    assert np.abs(sim.v[:, :2]).max() <= 1e-12
+
+
+def test_bending_damping_force_is_rayleigh_and_its_matrix_matches():
+    v, f = sheet(5)
+    rng = np.random.default_rng(3)
+    x = v + 0.05 * rng.standard_normal(v.shape)
+    bend = DiscreteShellBending(v, f, 1.0)
+    _, g, ids = bend.hinge_angle_gradients(x)
+    vel = rng.standard_normal(v.shape)
+    force, theta_dot = bending_damping_forces(0.7, g, ids, vel)
+    # θ̇ by finite differences of θ along the velocity
+    eps = 1e-7
+    fd = (bend.hinge_angles(x + eps * vel) - bend.hinge_angles(x - eps * vel)) / (2 * eps)
+    assert np.abs(theta_dot - fd).max() <= 1e-6 * np.abs(fd).max()
+    D = bending_damping_matrix(0.7, g, ids, len(v))
+    assert np.abs(D @ vel.ravel() + force.ravel()).max() <= 1e-12 * np.abs(force).max()
+    # damping forces do no net force or torque, and only dissipate
+    assert np.abs(force.sum(axis=0)).max() <= 1e-12 * np.abs(force).max()
+    assert np.abs(np.cross(x, force).sum(axis=0)).max() <= 1e-11 * np.abs(force).max()
+    assert float(np.sum(force * vel)) < 0
+    # the isotropic stand-in is exact on a flat rest hinge in its own plane
+    _, g0, ids0 = bend.hinge_angle_gradients(v)
+    D0 = bending_damping_matrix(0.7, g0, ids0, len(v))
+    Di = isotropic_damping_matrix(0.7, g0, ids0, len(v))
+    w = np.zeros_like(v)
+    w[:, 2] = rng.standard_normal(len(v))
+    assert np.abs((D0 - Di) @ w.ravel()).max() <= 1e-12 * np.abs(D0 @ w.ravel()).max()
+
+
+def test_bending_damping_and_backward_euler_dissipate():
+    v, f = sheet(7)
+    energy = ShellEnergy([EdgeSpringMembrane(v, f, 20.0), DiscreteShellBending(v, f, 1e-3)])
+    x0 = v.copy()
+    x0[:, 2] = 0.05 * np.sin(np.pi * v[:, 0]) * np.sin(np.pi * v[:, 1])
+
+    def run(**kw):
+        sim = ShellSimulation(v, f, material=SOFT, energy=energy, initial_vertices=x0, gravity=(0, 0, 0),
+                              frame_dt=0.02, substeps=1, **kw)
+        E0 = _invariants(sim)[0]
+        for _ in range(50):
+            sim.step()
+        return _invariants(sim)[0] / E0
+
+    undamped = run()
+    damped = run(bending_damping=2e-4)
+    backward = run(integrator="BACKWARD_EULER")
+    assert abs(undamped - 1.0) < 0.05  # measured 2.5 % (nonlinear forces: Newmark is not exact)
+    assert damped < 0.7 * undamped
+    assert backward < 0.7 * undamped
+
+
+def test_wind_pushes_a_flag_along_the_wind_and_noise_is_deterministic():
+    v, f = sheet(6)
+    flag = v[:, [0, 2, 1]].copy()  # a vertical flag in the x–z plane, pole along z at x = 0
+    pole = flag[:, 0] == 0.0
+
+    def run(noise, seed):
+        wind = WindField(strength=2.0, direction=(0.0, 1.0, 0.0), noise=noise, seed=seed)
+        sim = ShellSimulation(flag, f, material=SOFT, pinned=pole, gravity=(0, 0, 0), wind=[wind],
+                              air_damping=0.5, frame_dt=1 / 24, substeps=2)
+        return list(sim.iter_frames(12))[-1]
+
+    calm = run(0.0, 0)
+    assert calm[~pole, 1].min() > 0.0 and calm[~pole, 1].mean() > 0.05  # blown along +y
+    assert np.abs(calm[~pole, 1] - calm[~pole, 1].mean()).max() < calm[~pole, 1].max()
+    gust_a, gust_b, other = run(0.5, 1), run(0.5, 1), run(0.5, 2)
+    assert np.array_equal(gust_a, gust_b)
+    assert np.abs(gust_a - calm).max() > 1e-3
+    assert np.abs(gust_a - other).max() > 1e-3
+    # the force is the pressure on the area-weighted normals: a unit square facing the wind feels s·A
+    sq, sf = sheet(2)
+    wf = wind_forces([WindField(strength=3.0, direction=(0, 0, 1))], 0.0, sq, sf)
+    assert wf.sum(axis=0) == pytest.approx([0.0, 0.0, 3.0], abs=1e-12)
+    wf = wind_forces([WindField(strength=3.0, direction=(0, 1, 1))], 0.0, sq, sf)
+    assert wf.sum(axis=0) == pytest.approx([0.0, 0.0, 3.0 / np.sqrt(2)], abs=1e-12)
+
+
+def test_plasticity_keeps_a_crease_past_the_yield_angle_and_springs_back_below():
+    v, f = sheet(7, 1.0)
+    fold = 1.2  # rad, about the mid line x = 0.5
+
+    def folded(angle):
+        x = v.copy()
+        right = v[:, 0] > 0.5
+        d = v[right, 0] - 0.5
+        x[right, 0] = 0.5 + d * np.cos(angle)
+        x[right, 2] = d * np.sin(angle)
+        return x
+
+    def run(yield_angle):
+        energy = ShellEnergy([EdgeSpringMembrane(v, f, 50.0), DiscreteShellBending(v, f, 2e-3)])
+        sim = ShellSimulation(v, f, material=SOFT, energy=energy, initial_vertices=folded(fold),
+                              gravity=(0, 0, 0), air_damping=3.0, plastic_yield_angle=yield_angle,
+                              plastic_rate=50.0, frame_dt=0.02, substeps=1)
+        for _ in range(40):
+            sim.step()
+        theta = sim.bending.hinge_angles(sim.x)
+        crease = np.abs(v[sim.bending.hinges.vertices[:, :2]][:, :, 0] - 0.5).max(axis=1) < 1e-9
+        return np.abs(theta[crease]).mean(), np.abs(sim.rest_angles[crease]).mean(), sim.stats["plastic_hinges"]
+
+    kept, rest_kept, moved = run(0.3)
+    back, rest_back, unmoved = run(1.5)
+    assert moved > 0 and unmoved == 0
+    assert kept > 0.5 and rest_kept > 0.5  # a crease of several tenths of a radian stays
+    assert back < 0.1 and rest_back == 0.0  # elastic: springs back flat
+
+
+def _curved_shell(n=9, r=0.3):
+    """A cylinder patch (half tube) of radius 0.3 — the rest shape of a shell — rolled to radius ``r``
+    (same arc lengths: an isometric bend)."""
+    u, w = np.meshgrid(np.linspace(0, np.pi * 0.3 / r, n), np.linspace(0, 1, n), indexing="ij")
+    v = np.stack([r * np.cos(u), w, r * np.sin(u)], -1).reshape(-1, 3)
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    f = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return v, f
+
+
+def test_constant_and_exact_jacobian_reach_the_same_steps():
+    v, f = _curved_shell()
+    energy = lambda: ShellEnergy([EdgeSpringMembrane(v, f, 30.0), CubicShellBending(v, f, 5e-3)])  # noqa: E731
+    x0 = _curved_shell(r=0.45)[0]  # opened up isometrically: it springs back while falling and spinning
+    spin = np.cross([0.0, 2.0, 0.5], x0 - x0.mean(axis=0))
+    runs = {}
+    for jac in ("CONSTANT", "EXACT"):
+        sim = ShellSimulation(v, f, material=SOFT, energy=energy(), initial_vertices=x0, initial_velocities=spin,
+                              jacobian=jac, frame_dt=1 / 24, substeps=2, newton_tol=1e-11)
+        runs[jac] = (list(sim.iter_frames(12))[-1], sim.stats)
+    dev = np.abs(runs["CONSTANT"][0] - runs["EXACT"][0]).max()
+    assert dev <= 1e-8
+    assert runs["CONSTANT"][1]["unconverged_steps"] == 0 and runs["EXACT"][1]["unconverged_steps"] == 0
+    # the constant Jacobian (turned with the sheet) needs more, cheaper iterations and fewer factorisations
+    # (measured 47 against 123 here; the opening shell turns its hinges, which the rest membrane
+    # stiffness does not follow, so it does refactorise)
+    assert runs["CONSTANT"][1]["jacobian_refactorisations"] < 0.6 * runs["EXACT"][1]["jacobian_refactorisations"]
+
+
+def test_constant_jacobian_falls_back_to_the_exact_one_when_newton_stalls():
+    """A stiff sheet hanging from one edge swings through 90°: the rest membrane stiffness points the
+    wrong way and the constant-Jacobian iteration stalls, so the solver refactorises (and converges)."""
+    v, f = sheet(7)
+    stiff = ShellMaterial.from_rigidities(0.1, 1e-4, 5e3, 0.3)
+    pinned = v[:, 0] == 0.0
+    sim = ShellSimulation(v, f, material=stiff, pinned=pinned, frame_dt=1 / 24, substeps=4, newton_tol=1e-7)
+    for _ in range(12):
+        sim.step()
+    assert sim.stats["jacobian_refactorisations"] > 0
+    assert sim.stats["unconverged_steps"] == 0
+    assert sim.x[:, 2].min() < -0.5  # it did swing down
+    # the same with the exact Jacobian gives the same motion
+    ref = ShellSimulation(v, f, material=stiff, pinned=pinned, frame_dt=1 / 24, substeps=4, newton_tol=1e-7,
+                          jacobian="EXACT")
+    for _ in range(12):
+        ref.step()
+    assert np.abs(ref.x - sim.x).max() < 1e-5
+
+
+def test_explicit_needs_a_small_step_and_reports_blow_up():
+    v, f = sheet(6)
+    stiff = ShellMaterial.from_rigidities(0.1, 1e-4, 2e3, 0.3)
+    ok = ShellSimulation(v, f, material=stiff, integrator="EXPLICIT", frame_dt=1 / 24, substeps=200)
+    for _ in range(3):
+        ok.step()
+    assert np.isfinite(ok.x).all() and np.abs(ok.x[:, :2] - v[:, :2]).max() < 1e-6
+    x0 = v.copy()
+    x0[:, 2] = 0.01 * np.random.default_rng(0).standard_normal(len(v))
+    bad = ShellSimulation(v, f, material=stiff, integrator="EXPLICIT", initial_vertices=x0, frame_dt=1 / 24,
+                          substeps=1)
+    frames = []
+    with pytest.raises(ShellSimulationError, match="explicit"):
+        for _ in range(200):
+            frames.append(bad.step())
+    assert np.isfinite(bad.x).all()  # the state is the last good step
+    assert len(frames) >= 1
+
+
+def test_best_rotation_recovers_a_rigid_motion():
+    v, f = _curved_shell(5)
+    q, r = np.linalg.qr(np.random.default_rng(4).standard_normal((3, 3)))
+    R = q * np.sign(np.diag(r))
+    if np.linalg.det(R) < 0:
+        R[:, 0] *= -1
+    m = lumped_masses(v, f, 1.0)
+    assert np.abs(best_rotation(v, v @ R.T + [1, 2, 3], m) - R).max() < 1e-12
+
+
+def test_bad_input_is_reported():
+    v, f = sheet(4)
+    with pytest.raises(ShellInputError, match="NaN"):
+        bad = v.copy()
+        bad[0, 0] = np.nan
+        ShellSimulation(bad, f, material=SOFT)
+    with pytest.raises(ShellInputError):
+        ShellSimulation(v[:, :2], f, material=SOFT)
+    with pytest.raises(ShellInputError, match="initial_vertices"):
+        ShellSimulation(v, f, material=SOFT, initial_vertices=v[:-1])
+    with pytest.raises(ShellInputError, match="loose"):
+        ShellSimulation(np.vstack([v, [[5.0, 5.0, 5.0]]]), f, material=SOFT)
+    with pytest.raises(ShellInputError, match="integrator"):
+        ShellSimulation(v, f, material=SOFT, integrator="RK4")
+    with pytest.raises(ShellInputError, match="substeps"):
+        ShellSimulation(v, f, material=SOFT, substeps=0)
+    with pytest.raises(ShellInputError, match="zero area"):
+        mid = 0.5 * (v[0] + v[1])
+        ShellSimulation(np.vstack([v, [mid]]), np.vstack([f, [[0, 1, len(v)]]]), material=SOFT)
+    with pytest.raises(ShellInputError, match="material"):
+        ShellSimulation(v, f)
+    with pytest.raises(ValueError):
+        WindField(strength=1.0, direction=(0, 0, 0))
