@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/helical_buckling.py --n 160
     .venv/bin/python benchmarks/helical_buckling.py --convergence 40 80 160
+    .venv/bin/python benchmarks/helical_buckling.py --n 100 --pyelastica /tmp/pe/bin/python [--pyelastica-time 40]
 
 A naturally straight isotropic rod, L = 9.29, α = 1.345, β = 0.789, ρA = 1,
 n vertices, clamped at both ends. Quasi-static loading: the end clamp turns
@@ -20,6 +21,23 @@ s_c fitted too). The continuum solution (van der Heijden & Thompson 2000):
 turns). The last line is JSON ``{"phi0", "s_star", "envelope_linf",
 "wall_seconds", ...}``; with ``--convergence`` one run per n and the observed
 orders of the errors of φ0 and s*.
+
+``--pyelastica PYTHON`` also runs PyElastica (not a dependency: install it in a
+throwaway venv, ``python3 -m venv /tmp/pe && /tmp/pe/bin/pip install pyelastica``,
+and pass that interpreter; it runs as a subprocess) on the same rod with its
+own helical-buckling setup: a ``CosseratRod`` with ρA = 1, bend matrix
+diag(α, α, β), shear matrix 1e5·I (nearly unshearable, as in its example),
+``HelicalBucklingBC`` twisting both ends by 27 turns in total while shortening
+by 0.3 over the same 20 time units (simultaneously: its BC's schedule, not
+ours in sequence), ``AnalyticalLinearDamper`` at our drag rate γ/ρA, position
+Verlet at its example's step rule dt = 1e-3·dl, n − 1 elements. Its positions
+are sampled every time unit and measured with the same :func:`measure`.
+Compared: the wall time until φ0 is within 3 % and s* within 3 % of the
+continuum values and φ0 changes by less than 1e-3 per time unit (time to the
+issue's accuracy), and the wall time per simulated second (PyElastica's first step, which
+compiles its numba kernels, is not timed). PyElastica stops at
+``--pyelastica-time`` time units (default 60); when it has not reached the
+accuracy by then the JSON says so.
 """
 
 from __future__ import annotations
@@ -89,7 +107,7 @@ def run(n, dt=0.01, drag=5.0, t_twist=10.0, t_shorten=10.0, t_max=200.0, tol=1e-
         if sim.time < t_twist + t_shorten:
             continue
         cur = measure(sim.x)
-        history.append((sim.time, cur[0], cur[1]))
+        history.append((sim.time, cur[0], cur[1], time.perf_counter() - t0))
         if prev is not None and abs(cur[0] - prev[0]) < tol and abs(cur[1] - prev[1]) < tol:
             break
         prev = cur
@@ -118,7 +136,111 @@ def run(n, dt=0.01, drag=5.0, t_twist=10.0, t_shorten=10.0, t_max=200.0, tol=1e-
         "simulated_time": sim.time,
         "steps": sim.steps_done,
         "dt": dt,
+        "history": history,  # (time, φ0, s*, wall s) per time unit after the loading (dropped from the JSON)
     }
+
+
+ELASTICA_WORKER = r"""
+import json, sys, time
+import numpy as np
+import elastica as ea
+
+n_elem, L, alpha, beta = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+turns, shortening, t_load, drag, t_end = float(sys.argv[5]), float(sys.argv[6]), float(sys.argv[7]), float(sys.argv[8]), float(sys.argv[9])
+r = 0.35 * L / 100.0  # the example's radius/length ratio (only the section's look: stiffnesses are set below)
+A = np.pi * r * r
+dl = L / n_elem
+dt = 1e-3 * dl  # the example's step rule
+
+class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Damping):
+    pass
+
+sim = Sim()
+rod = ea.CosseratRod.straight_rod(n_elem, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), L, r, 1.0 / A,
+                                  youngs_modulus=1e6, shear_modulus=1e6 / 100.0)
+rod.shear_matrix[:] = (1e5 * np.eye(3))[:, :, None]
+rod.bend_matrix[:] = np.diag([alpha, alpha, beta])[:, :, None]
+sim.append(rod)
+sim.constrain(rod).using(ea.HelicalBucklingBC, constrained_position_idx=(0, -1), constrained_director_idx=(0, -1),
+                         twisting_time=t_load, slack=shortening, number_of_rotations=turns)
+sim.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=drag, time_step=dt)
+sim.finalize()
+rod.velocity_collection[..., n_elem // 2] += np.array([0, 1e-6, 0.0])  # the example's symmetry breaking
+stepper = ea.PositionVerlet()
+per = int(round(1.0 / dt))
+t = stepper.step(sim, 0.0, dt)  # the first step compiles numba's kernels: not timed
+steps = 1
+t0 = time.perf_counter()
+while t < t_end - 1e-9:
+    for _ in range(per - (steps == 1)):
+        t = stepper.step(sim, t, dt)
+    steps = int(round(t / dt))
+    x = rod.position_collection.T
+    if not np.isfinite(x).all():
+        print(json.dumps({"t": t, "blew_up": True, "wall": time.perf_counter() - t0}), flush=True)
+        break
+    print(json.dumps({"t": t, "wall": time.perf_counter() - t0, "steps": steps, "dt": dt, "x": x.tolist()}), flush=True)
+"""
+
+
+def _time_to_accuracy(history, t_load, phi_tol=0.03, s_tol=0.03, settle=1e-3):
+    """First ``(time, wall)`` after the loading with φ0 and s* within tolerance and φ0 settled, else None."""
+    prev = None
+    for t, phi0, s_star, wall in history:
+        if t >= t_load - 1e-9 and prev is not None and abs(phi0 - PHI0_EXACT) < phi_tol * PHI0_EXACT \
+                and abs(s_star - S_STAR_EXACT) < s_tol * S_STAR_EXACT and abs(phi0 - prev) < settle:
+            return t, wall
+        prev = phi0
+    return None
+
+
+def run_pyelastica(python, n, drag=5.0, t_load=20.0, t_end=60.0):
+    """PyElastica on the Fig. 7 rod (module docstring); ``{"phi0", "s_star", ..., "history"}``."""
+    import subprocess
+
+    args = [python, "-c", ELASTICA_WORKER, str(n - 1), str(L), str(ALPHA), str(BETA), str(TURNS), str(SHORTENING),
+            str(t_load), str(drag), str(t_end)]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=7200)
+    lines = [json.loads(s) for s in proc.stdout.splitlines() if s.startswith("{")]
+    if proc.returncode != 0 and not lines:
+        return {"error": (proc.stderr.strip().splitlines() or ["failed"])[-1]}
+    history, last = [], None
+    for rec in lines:
+        if rec.get("blew_up"):
+            return {"error": f"PyElastica blew up at t = {rec['t']:.2f}", "wall_seconds": rec["wall"]}
+        if rec["t"] >= t_load - 1e-9:
+            phi0, s_star, _, _ = measure(np.array(rec["x"]))
+            history.append((rec["t"], phi0, s_star, rec["wall"]))
+        last = rec
+    x = np.array(last["x"])
+    phi0, s_star, s_c, linf = measure(x)
+    return {"phi0": phi0, "s_star": s_star, "envelope_linf": linf, "phi0_rel_error": abs(phi0 - PHI0_EXACT) / PHI0_EXACT,
+            "s_star_rel_error": abs(s_star - S_STAR_EXACT) / S_STAR_EXACT, "wall_seconds": last["wall"],
+            "simulated_time": last["t"], "steps": last["steps"], "dt": last["dt"], "elements": n - 1,
+            "us_per_step": 1e6 * last["wall"] / last["steps"], "wall_per_simulated_second": last["wall"] / last["t"],
+            "end_shortening": float(L - np.linalg.norm(x[-1] - x[0])), "history": history}
+
+
+def compare_pyelastica(python, n, t_end):
+    ours = run(n)
+    theirs = run_pyelastica(python, n, t_end=t_end)
+    t_load = 20.0
+    out = {"n": n, "ddg_rods": {k: v for k, v in ours.items() if k != "history"},
+           "pyelastica": {k: v for k, v in theirs.items() if k != "history"}}
+    mine = _time_to_accuracy(ours["history"], t_load)
+    out["ddg_rods"]["wall_per_simulated_second"] = ours["wall_seconds"] / ours["simulated_time"]
+    out["ddg_rods"]["time_to_accuracy"] = None if mine is None else {"simulated": mine[0], "wall_seconds": mine[1]}
+    if "history" in theirs:
+        th = _time_to_accuracy(theirs["history"], t_load)
+        out["pyelastica"]["time_to_accuracy"] = None if th is None else {"simulated": th[0], "wall_seconds": th[1]}
+        out["speedup_per_simulated_second"] = theirs["wall_per_simulated_second"] / out["ddg_rods"]["wall_per_simulated_second"]
+        if th is not None and mine is not None:
+            out["speedup_wall_to_accuracy"] = th[1] / mine[1]
+        else:
+            out["speedup_wall_to_accuracy"] = None
+            out["note"] = ("PyElastica did not reach φ0 and s* within 3 % (settled) by t = "
+                           f"{theirs['simulated_time']:.0f}" if th is None else "ours did not reach the accuracy")
+    return out
 
 
 def main(argv=None) -> int:
@@ -126,9 +248,13 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=160, help="rod vertices")
     ap.add_argument("--dt", type=float, default=0.01, help="time step")
     ap.add_argument("--convergence", type=int, nargs="+", metavar="N", help="run these vertex counts and report orders")
+    ap.add_argument("--pyelastica", metavar="PYTHON", help="interpreter of a throwaway venv with pyelastica: compare with it")
+    ap.add_argument("--pyelastica-time", type=float, default=60.0, help="PyElastica's simulated time units (≥ 20)")
     args = ap.parse_args(argv)
     if args.convergence:
         runs = [run(n, dt=args.dt) for n in args.convergence]
+        for r in runs:
+            r.pop("history")
         for r in runs:
             print(json.dumps(r), flush=True)
         orders = {}
@@ -144,7 +270,12 @@ def main(argv=None) -> int:
         return 0
     if args.n < 10:
         ap.error("n must be at least 10")
-    print(json.dumps(run(args.n, dt=args.dt)))
+    if args.pyelastica:
+        print(json.dumps(compare_pyelastica(args.pyelastica, args.n, args.pyelastica_time)))
+        return 0
+    res = run(args.n, dt=args.dt)
+    res.pop("history")
+    print(json.dumps(res))
     return 0
 
 

@@ -26,6 +26,10 @@ the bake keys its location and rotation in a new action ``<body>_ddg_rod_body``
 ``object.ddg_rod_clear``). ``twist_turns_start`` turns the start clamp on its
 own schedule; ``use_point_radius`` varies the section with the spline points'
 radius (stiffness ∝ r⁴, mass and stretch stiffness ∝ r², contact radius ∝ r).
+``pull_distance`` moves the end clamp along the rod's first → last chord (ramped or keyframed);
+``contact_iterations`` sets the contact projection's passes (knots pulled tight need ~16);
+``rest_shape = 'OBJECT'`` takes the stress-free shape from ``rest_object``'s splines (the drawn curve
+is the starting state).
 """
 
 from __future__ import annotations
@@ -87,6 +91,15 @@ class DDG_PG_rod(bpy.types.PropertyGroup):
                                    description="Twist stiffness β = G·J in N·m² (Direct mode)")
     naturally_straight: BoolProperty(name="Naturally Straight", default=True,
                                      description="The rod is straight when relaxed (rope, hair); off: the curve as drawn is its stress-free shape (springs, curls)")
+    rest_shape: EnumProperty(name="Rest Shape", default="DRAWN", items=[
+        ("DRAWN", "Drawn", "The curve as drawn is the start; its stress-free shape is straight or as drawn (Naturally Straight)"),
+        ("OBJECT", "Curve Object", "Another curve's splines are the stress-free shape (e.g. a helix for a rod drawn "
+                                   "straight: a tendril that coils up); this curve is the starting state"),
+    ], description="Where the rod's stress-free (rest) shape comes from")
+    rest_object: PointerProperty(name="Rest Curve", type=bpy.types.Object,
+                                 poll=lambda self, obj: obj.type == "CURVE",
+                                 description=("Curve whose splines (one per spline of this curve, same order and cyclic "
+                                              "flags, about the same length) give the rest shape, resampled to Vertices"))
     damping: FloatProperty(name="Air Drag", default=0.02, min=0.0, soft_max=10.0, precision=3,
                            description="Viscous drag per unit length γ in N·s/m²: a force −γ·v on each metre of rod")
     clamp_start: BoolProperty(name="Clamp Start", default=True,
@@ -103,6 +116,11 @@ class DDG_PG_rod(bpy.types.PropertyGroup):
                                                   "when only the start is clamped; with both ends clamped the start follows "
                                                   "this value and the end follows Twist Turns. Ramped over the frame range, "
                                                   "or keyframe it (turns, 1 = 360°)"))
+    pull_distance: FloatProperty(name="Pull", default=0.0, soft_min=-2.0, soft_max=2.0, unit="LENGTH", subtype="DISTANCE",
+                                 description=("Distance in metres the end clamp moves away from the start (along the "
+                                              "line from the rod's first to its last point; negative: towards it), "
+                                              "ramped linearly over the frame range, or keyframe this value. Needs Clamp "
+                                              "End; an inextensible rod must have the slack (e.g. pull a knot tight)"))
     use_point_radius: BoolProperty(name="Radius per Point", default=False,
                                    description=("Vary the cross-section along the rod with the spline points' Radius "
                                                 "(× Bevel Depth when Radius from Bevel is on, else × Radius): stiffness, "
@@ -136,6 +154,11 @@ class DDG_PG_rod(bpy.types.PropertyGroup):
                                         description="Bounce off meshes with a Collision modifier (animated ones follow their animation, sampled per frame; the gap is the rod radius plus the collider's outer thickness, m)")
     self_collision: BoolProperty(name="Collisions", default=False,
                                  description="Rods of this bake collide with themselves and each other (frictionless capsules of the rod radius)")
+    contact_iterations: IntProperty(name="Contact Passes", default=4, min=1, soft_max=32, max=200,
+                                    description=("Jacobi passes of the collision projection per contact round (two rounds "
+                                                 "per substep, count). More passes keep tight contact (knots pulled tight, "
+                                                 "plectonemes) from letting strands slip through each other, at a cost "
+                                                 "proportional to the passes; 4 suffices for loose contact, knots need ~16"))
     inextensible: BoolProperty(name="Inextensible", default=True,
                                description="Edges keep their length exactly (fast projection); off: stretching with stiffness E·A")
     substeps: IntProperty(name="Substeps", default=10, min=1, max=1000,
@@ -228,6 +251,40 @@ def _read_hair(obj, count):
         raise BakeError(f"{obj.name}: strand {i} has {int(sizes[i])} point{'s' if sizes[i] != 1 else ''}; a rod needs at least {3 if cyclic[i] else 2}")
     world = bridge.to_world(pos.reshape(-1, 3).astype(float), np.array(obj.matrix_world))
     return [(world[offsets[i]:offsets[i + 1]], bool(cyclic[i]), None) for i in range(n_curves)]
+
+
+def _attach_rest_shapes(obj, rods, settings):
+    """Set ``rod.rest_shape`` of ``obj``'s rods from ``settings.rest_object`` (Rest Shape: Curve Object).
+
+    Raises :class:`BakeError` when the rest curve is missing, has fewer splines, other cyclic flags, or a
+    spline whose length differs from the drawn one by more than 5 % (an inextensible rod keeps the rest lengths).
+    """
+    rest_obj = settings.rest_object
+    if rest_obj is None:
+        raise BakeError(f"{obj.name}: Rest Shape is a curve object but no Rest Curve is set")
+    if rest_obj is obj:
+        raise BakeError(f"{obj.name}: the Rest Curve must be another curve (the drawn one is the starting state)")
+    shapes = _read_splines(rest_obj, settings.vertex_count)
+    if len(shapes) < len(rods):
+        raise BakeError(f"{obj.name}: its Rest Curve {rest_obj.name} has {len(shapes)} splines for {len(rods)} rods")
+    for rod, (pts, closed, _) in zip(rods, shapes):
+        if closed != rod.closed:
+            raise BakeError(f"{obj.name}: spline {rod.index} is {'cyclic' if rod.closed else 'open'} but its rest "
+                            f"spline in {rest_obj.name} is not")
+        try:
+            shape = resample_polyline(pts, settings.vertex_count, closed)
+        except ValueError as exc:
+            raise BakeError(f"{rest_obj.name}: spline {rod.index}: {exc}") from None
+
+        def length(p):
+            q = np.vstack([p, p[:1]]) if closed else p
+            return float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum())
+
+        drawn, rest = length(rod.rest), length(shape)
+        if abs(rest - drawn) > 0.05 * drawn:
+            raise BakeError(f"{obj.name}: spline {rod.index} is {drawn:.3f} m long but its rest shape in {rest_obj.name} "
+                            f"is {rest:.3f} m; draw them within 5 % of each other")
+        rod.rest_shape = shape
 
 
 def _collision_objects(context, exclude):
@@ -459,6 +516,7 @@ class _Rod:
 
     def __init__(self, obj, index, rest, closed, local_points):
         self.obj, self.index, self.rest, self.closed, self.local_points = obj, index, rest, closed, local_points
+        self.rest_shape = rest  # the stress-free shape: the drawn curve unless Rest Shape names another curve
 
 
 class _RodWriter:
@@ -546,6 +604,8 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
                         raise BakeError(f"{obj.name}: spline {i} has a point radius of zero; Radius per Point needs positive radii")
                     rod.radius_scale = scale
                 rods.append(rod)
+            if s.rest_shape == "OBJECT":
+                _attach_rest_shapes(obj, [r for r in rods if r.obj is obj], s)
             radius = s.radius
             if s.use_bevel_radius and obj.type == "CURVE" and obj.data.bevel_depth > 0:
                 radius = obj.data.bevel_depth * float(np.mean(np.abs(np.array(obj.matrix_world.to_scale()))))
@@ -584,10 +644,11 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
         if varying:  # joints take the mean of their two edges' r⁴
             s4 = edge_scale**4
             twist = twist[topo.joint_rod] * 0.5 * (s4[topo.joint_prev_edge] + s4[topo.joint_next_edge])
-        model = RodModel(topo, np.vstack([r.rest for r in rods]), bending_stiffness=per("bending_stiffness", 4),
+        model = RodModel(topo, np.vstack([r.rest_shape for r in rods]), bending_stiffness=per("bending_stiffness", 4),
                          twist_stiffness=twist, linear_density=per("linear_density", 2),
                          stretch_stiffness=None if inextensible else per("stretch_stiffness", 2),
-                         naturally_straight=np.array([r.obj.ddg_rod.naturally_straight for r in rods]))
+                         naturally_straight=np.array([r.obj.ddg_rod.naturally_straight and r.obj.ddg_rod.rest_shape == "DRAWN"
+                                                      for r in rods]))
         # rings are stress-free as drawn: their rest closing twist is natural twist, spread uniformly
         ring_natural = np.where(topo.closed, model.rest_closing_angle, 0.0)
         lbar = model.rest_joint_lengths
@@ -614,6 +675,26 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
             w = float(np.clip((t - times[i - 1]) / (times[i] - times[i - 1]), 0.0, 1.0))
             return ((1.0 - w) * start_angle[:, i - 1] + w * start_angle[:, i],
                     (1.0 - w) * end_angle[:, i - 1] + w * end_angle[:, i])
+
+        # the end clamp's pull: along the rest rod's first → last point, keyframed or ramped like the twist
+        pull = np.array([_twist_turns_per_frame(r.obj, frames, "pull_distance") for r in rods])  # (R, F) m
+        pull = np.where(clamp_end[:, None], pull, 0.0)
+        translation_schedule = None
+        if np.any(pull != 0.0):
+            chord = np.array([r.rest[-1] - r.rest[0] for r in rods])
+            chord_len = np.linalg.norm(chord, axis=1)
+            if np.any((chord_len < 1e-9) & np.any(pull != 0.0, axis=1)):
+                raise BakeError("Pull needs a rod whose ends are apart (the first and last point coincide)")
+            pull_dir = chord / np.maximum(chord_len, 1e-300)[:, None]  # (R, 3)
+
+            def translation_schedule(t):
+                if len(times) == 1:
+                    d = pull[:, 0]
+                else:
+                    i = int(np.clip(np.searchsorted(times, t), 1, len(times) - 1))
+                    w = float(np.clip((t - times[i - 1]) / (times[i] - times[i - 1]), 0.0, 1.0))
+                    d = (1.0 - w) * pull[:, i - 1] + w * pull[:, i]
+                return np.zeros((len(rods), 3)), d[:, None] * pull_dir
 
         gravity = np.array(scene.gravity) if scene.use_gravity else np.zeros(3)
         use_g = np.array([r.obj.ddg_rod.use_gravity for r in rods])
@@ -660,10 +741,13 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
 
             colliders.update(per_frame[0])
         try:
-            sim = RodSimulation(model, clamp_start=clamp_start, clamp_end=clamp_end, twist_schedule=twist_schedule,
+            sim = RodSimulation(model, np.vstack([r.rest for r in rods]), clamp_start=clamp_start, clamp_end=clamp_end,
+                                twist_schedule=twist_schedule,
+                                translation_schedule=translation_schedule,
                                 colliders=colliders, collider_radius=vertex_radius,
                                 ring_twist=ring_twist,
                                 contact_radius=edge_radius if lead.self_collision else None,
+                                contact_iterations=lead.contact_iterations,
                                 gravity=gravity, drag=drag, dt=dt, substeps=substeps,
                                 integrator="implicit" if lead.integrator == "IMPLICIT" else "symplectic",
                                 projection="shake" if lead.energy_preserving else "fast",
@@ -819,7 +903,11 @@ class DDG_PT_rod_physics(bpy.types.Panel):
         else:
             col.prop(s, "bending_stiffness")
             col.prop(s, "twist_stiffness")
-        col.prop(s, "naturally_straight")
+        col.prop(s, "rest_shape")
+        if s.rest_shape == "OBJECT":
+            col.prop(s, "rest_object")
+        else:
+            col.prop(s, "naturally_straight")
         col.prop(s, "inextensible")
         col.prop(s, "damping")
         col.separator()
@@ -827,6 +915,8 @@ class DDG_PT_rod_physics(bpy.types.Panel):
         col.prop(s, "clamp_end")
         col.prop(s, "twist_turns")
         col.prop(s, "twist_turns_start")
+        if s.clamp_end:
+            col.prop(s, "pull_distance")
         col.prop(s, "use_point_radius")
         col.separator()
         col.prop(s, "attached_object")
@@ -839,6 +929,8 @@ class DDG_PT_rod_physics(bpy.types.Panel):
         col.separator()
         col.prop(s, "use_gravity")
         col.prop(s, "self_collision")
+        if s.self_collision:
+            col.prop(s, "contact_iterations")
         col.prop(s, "use_collision_objects")
         col.separator()
         col.prop(s, "substeps")

@@ -385,3 +385,103 @@ def test_an_animated_collision_object_lifts_the_rope(scene):
     scene.frame_set(7)
     plane_z = plane.matrix_world.translation.z
     assert _key_points(rope, 7)[:, 2].min() > plane_z + 0.006 - 1e-3  # above the plane half-way up too
+
+
+def _load_trefoil_scene():
+    """The sample scene's module (its knot geometry and distance helper), loaded from sample_scenes/."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    scenes = Path(__file__).resolve().parents[2] / "sample_scenes"
+    if str(scenes) not in sys.path:
+        sys.path.insert(0, str(scenes))
+    spec = importlib.util.spec_from_file_location("rods_trefoil_scene", scenes / "rods_trefoil.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_pull_moves_the_end_clamp(scene):
+    """ddg_rod.pull_distance moves the end clamp along the first → last chord, ramped over the frames."""
+    scene.frame_start, scene.frame_end = 1, 5
+    n = 12
+    obj = _poly_curve("Slack", np.c_[np.linspace(0, 0.5, n), np.zeros(n), 0.15 * np.sin(np.linspace(0, np.pi, n)) + 1])
+    s = obj.ddg_rod
+    s.vertex_count = n
+    s.clamp_start = s.clamp_end = True
+    s.pull_distance = 0.04
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    p1, p3, p5 = _key_points(obj, 1), _key_points(obj, 3), _key_points(obj, 5)
+    assert np.allclose(p5[0], p1[0], atol=1e-6) and np.allclose(p5[1], p1[1], atol=1e-6)  # start clamp stays
+    assert np.allclose(p3[-1] - p1[-1], [0.02, 0, 0], atol=1e-5)  # half way at the middle frame
+    assert np.allclose(p5[-1] - p1[-1], [0.04, 0, 0], atol=1e-5)
+    assert np.allclose(p5[-2] - p1[-2], [0.04, 0, 0], atol=1e-5)  # the whole clamped edge translates
+    s.clamp_end = False  # no end clamp: the pull does nothing, and says nothing wrong
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+
+
+def test_trefoil_knot_pulled_tight_does_not_untie(scene):
+    """The trefoil scene as it is (100 vertices, both ends clamped, self-contact with 16 contact passes, pulled
+    0.6 m in 72 frames until the knot is tight): no two non-adjacent edges come closer than 1.2 rod radii in any
+    frame, and at the end the strands are still pressed together (a knot; an untied rope pulled this far is
+    straight, with no close pairs). Measured: with the default 4 passes this knot unties (strands slip through
+    while it is pulled tight, closest 1.22 radii, straight at the end); with 16 the closest is 1.31 radii."""
+    tre = _load_trefoil_scene()
+    scene.render.fps = 24
+    scene.frame_start, scene.frame_end = 1, 72
+    pts = tre.open_trefoil()
+    obj = _poly_curve("Knot", pts)
+    s = obj.ddg_rod
+    s.vertex_count, s.radius = 100, tre.RADIUS
+    s.clamp_start = s.clamp_end = True
+    s.self_collision = True
+    s.contact_iterations = 16
+    s.damping, s.substeps = 1.0, 20
+    s.pull_distance = 0.6
+    assert s.bl_rna.properties["contact_iterations"].default == 4
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    out = bpy.data.objects["Knot_ddg_rod"]
+    closest = min(tre.min_nonadjacent_distance(_key_points(out, f)) for f in range(1, 73))
+    last = _key_points(out, 72)
+    assert closest >= 1.2 * tre.RADIUS
+    assert tre.min_nonadjacent_distance(last) < 2.3 * tre.RADIUS  # strands still pressed together: knotted
+    chord = np.linalg.norm(last[-1] - last[0])
+    assert chord == pytest.approx(np.linalg.norm(pts[-1] - pts[0]) + 0.6, abs=1e-4)
+
+
+def test_rest_shape_from_another_curve(scene):
+    """Rest Shape = Curve Object: a rod drawn straight with a half-circle rest shape (same length), clamped at its
+    start, weightless and damped, curls up towards the half circle (its chord → 2R = 2L/π); bad input is reported
+    and changes nothing."""
+    scene.frame_start, scene.frame_end = 1, 48
+    n, length = 16, 0.3
+    radius = length / np.pi
+    ang = np.linspace(0.0, np.pi, n)
+    arc = _poly_curve("Arc", np.c_[radius * np.sin(ang), radius * (1 - np.cos(ang)), np.ones(n)])
+    obj = _poly_curve("Straight", np.c_[np.linspace(0, length, n), np.zeros(n), np.ones(n)])
+    s = obj.ddg_rod
+    s.vertex_count = n
+    s.use_gravity = False
+    s.damping = 0.5
+    s.rest_shape = "OBJECT"
+    with pytest.raises(RuntimeError, match="no Rest Curve is set"):
+        bpy.ops.object.ddg_rod_bake()
+    assert obj.data.shape_keys is None
+    short = _poly_curve("Short", np.c_[np.linspace(0, 0.2, n), np.zeros(n), np.ones(n)])
+    bpy.context.view_layer.objects.active = obj
+    s.rest_object = short
+    with pytest.raises(RuntimeError, match="within 5 %"):
+        bpy.ops.object.ddg_rod_bake()
+    assert obj.data.shape_keys is None
+    s.rest_object = arc
+    bpy.ops.object.select_all(action="DESELECT")
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    p1, p24 = _key_points(obj, 1), _key_points(obj, 48)
+    assert np.linalg.norm(p1[-1] - p1[0]) == pytest.approx(length, rel=3e-3)  # starts straight (rest edge lengths)
+    chord = np.linalg.norm(p24[-1] - p24[0])
+    assert chord == pytest.approx(2 * radius, rel=0.03)  # curled into its rest half circle
+    assert np.allclose(np.linalg.norm(np.diff(p24, axis=0), axis=1), np.linalg.norm(np.diff(p1, axis=0), axis=1), rtol=1e-5)
+    assert arc.data.shape_keys is None  # the rest curve is only read
