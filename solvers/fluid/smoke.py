@@ -146,11 +146,15 @@ class SmokeSimulation:
             mv = em.contains(self.vertices)
             # dual vertices inside the emitter: tets whose centroid is inside
             md = em.contains(self.sample_points())
-            if not mv.any() and not md.any():
+            if not mv.any():  # density and temperature are injected at vertices: nothing would be emitted
                 elo, ehi = em.vertices.min(axis=0), em.vertices.max(axis=0)
-                where = "outside the domain" if (np.any(ehi < lo) or np.any(elo > hi)) else \
-                    "too small for the mesh resolution or outside the domain"
-                self.emitter_warnings.append(f"emitter {i} is {where} (no mesh vertex inside it)")
+                if np.any(ehi < lo) or np.any(elo > hi):
+                    where = "outside the domain"
+                elif md.any():
+                    where = "smaller than the mesh spacing (raise the tet count or enlarge the emitter)"
+                else:
+                    where = "too small for the mesh resolution or outside the domain"
+                self.emitter_warnings.append(f"emitter {i} is {where}: no mesh vertex inside it, so it emits nothing")
             self._emit_vertex.append(np.flatnonzero(mv))
             self._emit_dual.append(np.flatnonzero(md))
         self.frame = 0

@@ -73,6 +73,17 @@ def test_emitter_outside_the_domain_is_reported_by_index(tall_box):
     assert "outside the domain" in sim.emitter_warnings[0]
 
 
+def test_an_emitter_between_vertices_is_reported(tall_box):
+    """A tiny emitter around a tet centroid holds no vertex, so it would emit nothing: say so."""
+    sim0 = SmokeSimulation(tall_box)
+    c = sim0.sample_points()[len(sim0.sample_points()) // 2]
+    tiny = Emitter(*_sphere(0.01, c))
+    sim = SmokeSimulation(tall_box, emitters=[tiny])
+    assert len(sim.emitter_warnings) == 1 and "smaller than the mesh spacing" in sim.emitter_warnings[0]
+    sim.step()
+    assert sim.total_mass() == 0.0
+
+
 def test_bad_inputs_are_refused(tall_box):
     V, F = _sphere(0.2, (0.5, 0.5, 0.4))
     with pytest.raises(DomainError, match="not watertight"):
