@@ -55,6 +55,7 @@ __all__ = [
     "hinge_k_vectors",
     "hinge_areas",
     "assemble_q_matrix",
+    "HingeCornerTables",
     "HingeGeometry",
     "hinge_geometry",
     "dihedral_angle_gradients",
@@ -184,6 +185,36 @@ def assemble_q_matrix(hinges: HingeStencils, k_vectors: np.ndarray, areas: np.nd
     q.sum_duplicates()
     q.sort_indices()
     return q
+
+
+class HingeCornerTables:
+    """Index tables for evaluating hinge quantities per triangle corner (the fast kernels of
+    :mod:`solvers.willmore` and :mod:`solvers.shells.bending`).
+
+    Hinge scalars are accumulated into flat, corner-major per-corner arrays of length ``3m``
+    (index ``k·m + f`` is corner ``k`` of face ``f``), so the vectors are formed once per corner.
+    Attributes: ``n`` vertices, ``m`` faces, ``corners`` (3 contiguous ``(m,)`` vertex arrays),
+    ``fa, fb`` the hinge faces ``T0, T1``; ``i_c01, i_c03`` the flat corners of ``x0, x1`` in ``T0``,
+    ``i_c02, i_c04`` those in ``T1``, ``i_x2, i_x3`` the opposite corners (``e0`` is the edge
+    opposite ``x2`` in ``T0``); ``corner_targets`` their concatenation in that order; ``x0, x1``
+    the hinge edge's vertices.
+    """
+
+    def __init__(self, faces: np.ndarray, hinges: HingeStencils):
+        faces = np.asarray(faces, np.int64)
+        self.n = hinges.n_vertices
+        self.m = m = len(faces)
+        self.corners = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+        fa, fb = hinges.faces[:, 0], hinges.faces[:, 1]
+        ka1, ka2, kb2, kb1 = hinges.corners.T
+        ka, kb = 3 - ka1 - ka2, 3 - kb1 - kb2
+        self.fa, self.fb = np.ascontiguousarray(fa), np.ascontiguousarray(fb)
+        self.i_c01, self.i_c03 = ka1 * m + fa, ka2 * m + fa  # x0, x1 in T0
+        self.i_c02, self.i_c04 = kb2 * m + fb, kb1 * m + fb  # x0, x1 in T1
+        self.i_x2, self.i_x3 = ka * m + fa, kb * m + fb
+        self.corner_targets = np.concatenate([self.i_c01, self.i_c03, self.i_x2, self.i_c02, self.i_c04, self.i_x3])
+        self.x0 = np.ascontiguousarray(hinges.vertices[:, 0])
+        self.x1 = np.ascontiguousarray(hinges.vertices[:, 1])
 
 
 @dataclass

@@ -107,7 +107,7 @@ TANGENTIAL_MODES = ("RELAX", "NORMAL", "FREE")
 # --- energy and gradient --------------------------------------------------------------
 
 
-class PlateHingeKernel:
+class PlateHingeKernel(hg.HingeCornerTables):
     """Fast evaluation of the plate hinge energy and its fully nonlinear gradient (ch. 5 eq. (5), App. C).
 
     Built once per connectivity (``faces`` ``(m, 3)``, ``hinges`` from
@@ -126,22 +126,8 @@ class PlateHingeKernel:
     """
 
     def __init__(self, faces: np.ndarray, hinges: hg.HingeStencils):
-        faces = np.asarray(faces, np.int64)
-        self.n = hinges.n_vertices
-        self.m = m = len(faces)
-        self.corners = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
-        fa, fb = hinges.faces[:, 0], hinges.faces[:, 1]
-        ka1, ka2, kb2, kb1 = hinges.corners.T
-        ka, kb = 3 - ka1 - ka2, 3 - kb1 - kb2
-        self.fa, self.fb = np.ascontiguousarray(fa), np.ascontiguousarray(fb)
-        # Flat indices k * m + f into per-corner arrays (corner-major).
-        self.i_c01, self.i_c03 = ka1 * m + fa, ka2 * m + fa  # x0, x1 in T0
-        self.i_c02, self.i_c04 = kb2 * m + fb, kb1 * m + fb  # x0, x1 in T1
-        self.i_x2, self.i_x3 = ka * m + fa, kb * m + fb  # also: e0 is the edge opposite x2 in T0
-        self.corner_targets = np.concatenate([self.i_c01, self.i_c03, self.i_x2, self.i_c02, self.i_c04, self.i_x3])
-        self.face_targets = np.concatenate([fa, fb])
-        self.x0 = np.ascontiguousarray(hinges.vertices[:, 0])
-        self.x1 = np.ascontiguousarray(hinges.vertices[:, 1])
+        super().__init__(faces, hinges)
+        self.face_targets = np.concatenate([self.fa, self.fb])
         self.scatter_targets = np.concatenate([*self.corners, self.x1, self.x0])
 
     def _faces(self, x, comps=None):

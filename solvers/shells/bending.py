@@ -244,7 +244,7 @@ def dihedral_angle_hessians(x: np.ndarray, vertex_ids: np.ndarray):
 # --- the fast hinge-angle kernel --------------------------------------------------------
 
 
-class _HingeAngleKernel:
+class _HingeAngleKernel(hg.HingeCornerTables):
     """``θ`` and ``Σ_e w_e ∇θ_e`` for all hinges at once, accumulated per triangle corner.
 
     ``∇θ`` (:func:`solvers.hinges.dihedral_angle_gradients`) is a scalar times
@@ -257,21 +257,7 @@ class _HingeAngleKernel:
     """
 
     def __init__(self, faces: np.ndarray, hinges: hg.HingeStencils):
-        faces = np.asarray(faces, np.int64)
-        self.n = hinges.n_vertices
-        self.m = m = len(faces)
-        self.corners = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
-        fa, fb = hinges.faces[:, 0], hinges.faces[:, 1]
-        ka1, ka2, kb2, kb1 = hinges.corners.T
-        ka, kb = 3 - ka1 - ka2, 3 - kb1 - kb2
-        self.fa, self.fb = np.ascontiguousarray(fa), np.ascontiguousarray(fb)
-        # flat corner-major indices k * m + f
-        self.i_c01, self.i_c03 = ka1 * m + fa, ka2 * m + fa  # x0, x1 in T0
-        self.i_c02, self.i_c04 = kb2 * m + fb, kb1 * m + fb  # x0, x1 in T1
-        self.i_x2, self.i_x3 = ka * m + fa, kb * m + fb
-        self.corner_targets = np.concatenate([self.i_c01, self.i_c03, self.i_x2, self.i_c02, self.i_c04, self.i_x3])
-        self.x0 = np.ascontiguousarray(hinges.vertices[:, 0])
-        self.x1 = np.ascontiguousarray(hinges.vertices[:, 1])
+        super().__init__(faces, hinges)
         self.flat_corners = np.concatenate(self.corners)
 
     def angles(self, x, need_geometry=False):
