@@ -306,22 +306,28 @@ class _HingeAngleKernel(hg.HingeCornerTables):
         return grad
 
 
+def check_shell_mesh(rest_vertices, faces):
+    """``(x (n, 3) float64, f (m, 3) int64)`` of a shell energy's rest mesh; ``ValueError`` on bad shapes, indices or NaN."""
+    x = np.array(rest_vertices, dtype=float)
+    f = np.asarray(faces)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"rest_vertices must be (n, 3), got {x.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or (f.size and not np.issubdtype(f.dtype, np.integer)):
+        raise ValueError(f"faces must be (m, 3) integers, got {f.shape} {f.dtype}")
+    f = f.astype(np.int64)
+    if f.size and (f.min() < 0 or f.max() >= len(x)):
+        raise ValueError("faces index vertices that do not exist")
+    if not np.isfinite(x).all():
+        raise ValueError("rest_vertices contain NaN or infinite values")
+    return x, f
+
+
 # --- shared rest-state bookkeeping ---------------------------------------------------------
 
 
 class _HingeBendingBase:
     def __init__(self, rest_vertices, faces, hinge_stiffness):
-        x = np.array(rest_vertices, dtype=float)
-        f = np.asarray(faces)
-        if x.ndim != 2 or x.shape[1] != 3:
-            raise ValueError(f"rest_vertices must be (n, 3), got {x.shape}")
-        if f.ndim != 2 or f.shape[1] != 3 or (f.size and not np.issubdtype(f.dtype, np.integer)):
-            raise ValueError(f"faces must be (m, 3) integers, got {f.shape} {f.dtype}")
-        f = f.astype(np.int64)
-        if f.size and (f.min() < 0 or f.max() >= len(x)):
-            raise ValueError("faces index vertices that do not exist")
-        if not np.isfinite(x).all():
-            raise ValueError("rest_vertices contain NaN or infinite values")
+        x, f = check_shell_mesh(rest_vertices, faces)
         self.rest_vertices = x
         self.faces = f
         self.n_vertices = len(x)

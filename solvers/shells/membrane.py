@@ -25,24 +25,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import geometry as geo
-from .bending import BlockAssembler
+from .bending import BlockAssembler, check_shell_mesh
 
 __all__ = ["EdgeSpringMembrane", "StVKMembrane"]
-
-
-def _check_mesh(rest_vertices, faces):
-    x = np.array(rest_vertices, dtype=float)
-    f = np.asarray(faces)
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise ValueError(f"rest_vertices must be (n, 3), got {x.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or (f.size and not np.issubdtype(f.dtype, np.integer)):
-        raise ValueError(f"faces must be (m, 3) integers, got {f.shape} {f.dtype}")
-    f = f.astype(np.int64)
-    if f.size and (f.min() < 0 or f.max() >= len(x)):
-        raise ValueError("faces index vertices that do not exist")
-    if not np.isfinite(x).all():
-        raise ValueError("rest_vertices contain NaN or infinite values")
-    return x, f
 
 
 class _CachedAssembly:
@@ -72,7 +57,7 @@ class EdgeSpringMembrane(_CachedAssembly):
     """
 
     def __init__(self, rest_vertices, faces, stiffness):
-        x, f = _check_mesh(rest_vertices, faces)
+        x, f = check_shell_mesh(rest_vertices, faces)
         self.rest_vertices, self.faces, self.n_vertices = x, f, len(x)
         self.edges = geo.unique_edges(f)[0].astype(np.int64) if len(f) else np.zeros((0, 2), np.int64)
         self.rest_lengths = geo.edge_lengths(x, self.edges)
@@ -177,7 +162,7 @@ class StVKMembrane(_CachedAssembly):
     """
 
     def __init__(self, rest_vertices, faces, youngs_modulus, poisson_ratio, thickness, compression_safe: bool = True):
-        x, f = _check_mesh(rest_vertices, faces)
+        x, f = check_shell_mesh(rest_vertices, faces)
         self.rest_vertices, self.faces, self.n_vertices = x, f, len(x)
         m = len(f)
 
