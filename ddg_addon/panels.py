@@ -5,19 +5,28 @@ from __future__ import annotations
 import bpy
 
 
-class DDG_PT_flow_physics(bpy.types.Panel):
-    bl_label = "DDG Curvature Flow"
+class DDGPhysicsPanel:
+    """Mixin for a simulation's panel in Properties › Physics: closed by default, shown for
+    ``object_types``, its header toggling ``Object.<settings>.enabled``."""
+
     bl_space_type = "PROPERTIES"
     bl_region_type = "WINDOW"
     bl_context = "physics"
     bl_options = {"DEFAULT_CLOSED"}
+    settings = ""  # name of the Object PointerProperty holding the settings
+    object_types = frozenset({"MESH"})
 
     @classmethod
     def poll(cls, context):
-        return context.object is not None and context.object.type == "MESH"
+        return context.object is not None and context.object.type in cls.object_types
 
     def draw_header(self, context):
-        self.layout.prop(context.object.ddg_flow, "enabled", text="")
+        self.layout.prop(getattr(context.object, self.settings), "enabled", text="")
+
+
+class DDG_PT_flow_physics(DDGPhysicsPanel, bpy.types.Panel):
+    bl_label = "DDG Curvature Flow"
+    settings = "ddg_flow"
 
     def draw_header_preset(self, context):
         self.layout.menu("DDG_MT_flow_presets", text="", icon="PRESET")

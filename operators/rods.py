@@ -39,6 +39,7 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
 from ..ddg_addon import bridge, writers
+from ..ddg_addon.panels import DDGPhysicsPanel
 from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin, scene_frames
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
@@ -867,19 +868,10 @@ class OBJECT_OT_ddg_rod_clear(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class DDG_PT_rod_physics(bpy.types.Panel):
+class DDG_PT_rod_physics(DDGPhysicsPanel, bpy.types.Panel):
     bl_label = "DDG Rod"
-    bl_space_type = "PROPERTIES"
-    bl_region_type = "WINDOW"
-    bl_context = "physics"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        return context.object is not None and context.object.type in ROD_TYPES
-
-    def draw_header(self, context):
-        self.layout.prop(context.object.ddg_rod, "enabled", text="")
+    settings = "ddg_rod"
+    object_types = ROD_TYPES
 
     def draw(self, context):
         s = context.object.ddg_rod

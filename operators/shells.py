@@ -37,6 +37,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 
 from ..ddg_addon import bridge, writers
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin, scene_frames
+from ..ddg_addon.panels import DDGPhysicsPanel
 from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
 from ..solvers import shells
@@ -664,19 +665,9 @@ class OBJECT_OT_ddg_shell_clear(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class DDG_PT_shell_physics(bpy.types.Panel):
+class DDG_PT_shell_physics(DDGPhysicsPanel, bpy.types.Panel):
     bl_label = "DDG Shell"
-    bl_space_type = "PROPERTIES"
-    bl_region_type = "WINDOW"
-    bl_context = "physics"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        return context.object is not None and context.object.type == "MESH"
-
-    def draw_header(self, context):
-        self.layout.prop(context.object.ddg_shell, "enabled", text="")
+    settings = "ddg_shell"
 
     def draw_header_preset(self, context):
         self.layout.menu("DDG_MT_shell_presets", text="", icon="PRESET")

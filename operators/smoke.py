@@ -35,6 +35,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
 
 from ..ddg_addon import bridge, smoke_output, writers
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin, scene_frames
+from ..ddg_addon.panels import DDGPhysicsPanel
 from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
 
@@ -379,20 +380,17 @@ class OBJECT_OT_ddg_smoke_clear(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class DDG_PT_smoke(bpy.types.Panel):
-    bl_label = "DDG Smoke"
-    bl_space_type = "PROPERTIES"
-    bl_region_type = "WINDOW"
-    bl_context = "physics"
-    bl_options = {"DEFAULT_CLOSED"}
+class _SmokePanel(DDGPhysicsPanel):
+    """Not on the baked output object (its panels belong to the domain)."""
 
     @classmethod
     def poll(cls, context):
-        obj = context.object
-        return obj is not None and obj.type == "MESH" and not obj.get(smoke_output.SOURCE_PROP)
+        return super().poll(context) and not context.object.get(smoke_output.SOURCE_PROP)
 
-    def draw_header(self, context):
-        self.layout.prop(context.object.ddg_smoke, "enabled", text="")
+
+class DDG_PT_smoke(_SmokePanel, bpy.types.Panel):
+    bl_label = "DDG Smoke"
+    settings = "ddg_smoke"
 
     def draw(self, context):
         s = context.object.ddg_smoke
@@ -429,20 +427,9 @@ class DDG_PT_smoke(bpy.types.Panel):
         row.operator("object.ddg_smoke_clear", text="", icon="TRASH")
 
 
-class DDG_PT_smoke_emitter(bpy.types.Panel):
+class DDG_PT_smoke_emitter(_SmokePanel, bpy.types.Panel):
     bl_label = "DDG Smoke Emitter"
-    bl_space_type = "PROPERTIES"
-    bl_region_type = "WINDOW"
-    bl_context = "physics"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        obj = context.object
-        return obj is not None and obj.type == "MESH" and not obj.get(smoke_output.SOURCE_PROP)
-
-    def draw_header(self, context):
-        self.layout.prop(context.object.ddg_smoke_emitter, "enabled", text="")
+    settings = "ddg_smoke_emitter"
 
     def draw(self, context):
         e = context.object.ddg_smoke_emitter
