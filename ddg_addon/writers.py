@@ -327,6 +327,25 @@ def write_point_attribute(mesh, name: str, values: np.ndarray, data_type: str = 
     return attr
 
 
+def write_face_attribute(mesh, name: str, values: np.ndarray, *, mask: np.ndarray | None = None,
+                         data_type: str = "FLOAT"):
+    """Write ``(p,)`` FLOAT values as a FACE (per-polygon) attribute ``name`` (``ddg_*``).
+
+    With ``mask`` ``(p,)`` only those polygons change; the others keep the
+    attribute's previous values (0 in a new attribute). Object Mode only.
+    """
+    attr = _fresh_attribute(mesh.attributes, name, data_type, "FACE")
+    values = np.ascontiguousarray(values, np.float32).ravel()
+    if mask is not None:
+        old = np.empty(len(mesh.polygons), np.float32)
+        attr.data.foreach_get("value", old)
+        mask = np.asarray(mask, bool)
+        old[mask] = values[mask]
+        values = old
+    attr.data.foreach_set("value", values)
+    return attr
+
+
 def write_color_attribute(mesh, name: str, rgba: np.ndarray, *, make_active: bool = True):
     """Write ``(n, 4)`` linear RGBA as a FLOAT_COLOR POINT colour attribute and make it the one displayed."""
     attr = _fresh_attribute(mesh.color_attributes, name, "FLOAT_COLOR", "POINT")

@@ -5,7 +5,12 @@ Works like Blender's Unwrap on the selected faces of every mesh in (multi-object
 Edit Mode: islands split along seams and the selection border, pinned UVs kept,
 the result packed with Blender's own ``uv.pack_islands``. Results go into the
 UV map ``DDG_Conformal`` (created if missing; the user's maps and the active map
-are left alone) or, with ``target='ACTIVE'``, into the active UV map.
+are left alone) or, with ``target='ACTIVE'``, into the active UV map. With
+``distortion_attributes=True`` the distortion of each unwrapped face is written
+into the FACE attributes ``ddg_conformal_qc`` (σ1/σ2, 1 = conformal) and
+``ddg_conformal_log_area`` (log(A_uv/A_3D) minus its island's area-weighted
+mean; 0 = average scale), n-gons the area-weighted mean of their triangles;
+an attribute of that name the add-on did not create is never overwritten.
 
 Everything is read and solved first; only when every object solved does any
 data change, so a bad mesh (non-manifold, NaN, zero-area faces, impossible
@@ -30,6 +35,10 @@ from ..solvers.mesh_checks import MeshError
 
 LAYER = "DDG_Conformal"
 MAX_UV_LAYERS = 8
+ATTR_QC = "ddg_conformal_qc"
+ATTR_LOG_AREA = "ddg_conformal_log_area"
+#: mesh custom property listing the distortion attributes this operator created on the mesh
+OWNED_ATTRIBUTES = "ddg_conformal_attributes"
 
 
 class _Refused(Exception):
@@ -63,7 +72,7 @@ class UV_OT_ddg_conformal_unwrap(bpy.types.Operator):
         name="Cones",
         items=[
             ("OFF", "Off", "No cone singularities (a few are still added if the scale range would exceed e^±8)"),
-            ("COUNT", "Count", "Place Cone Count cones greedily where the length scale is most extreme"),
+            ("COUNT", "Count", "Place Cone Count cones greedily where they most reduce the area distortion"),
             ("AUTO", "Automatic", "Add cones until max |u| ≤ Max Scale, at most Cone Count"),
         ],
         default="OFF",
@@ -86,6 +95,12 @@ class UV_OT_ddg_conformal_unwrap(bpy.types.Operator):
     margin: bpy.props.FloatProperty(name="Margin", description="Space between packed islands", default=0.001, min=0.0, max=1.0)
     mark_seams: bpy.props.BoolProperty(name="Mark Seams", description="Mark the cuts the solver adds (cut graphs, cone paths) as seams",
                                        default=False)
+    distortion_attributes: bpy.props.BoolProperty(
+        name="Distortion Attributes",
+        description=f"Write each unwrapped face's distortion into the face attributes {ATTR_QC} (σ1/σ2, 1 = "
+                    f"angle-preserving) and {ATTR_LOG_AREA} (log of UV area / 3D area minus its island's mean, "
+                    "0 = average scale); view them with an Attribute node or the spreadsheet",
+        default=False)
 
     @classmethod
     def poll(cls, context):
@@ -139,6 +154,13 @@ class UV_OT_ddg_conformal_unwrap(bpy.types.Operator):
             uv_in = pinned = None
             if mesh.uv_layers.get(name) is not None:
                 uv_in, pinned = bridge.read_uv(mesh, name)
+            if self.distortion_attributes:
+                owned = _owned_attributes(mesh)
+                for attr_name in (ATTR_QC, ATTR_LOG_AREA):
+                    if mesh.attributes.get(attr_name) is not None and attr_name not in owned:
+                        self.report({"ERROR"}, f"{obj.name}: the attribute {attr_name!r} exists and was not made by "
+                                               "this unwrap; rename it or turn Distortion Attributes off")
+                        raise _Refused
             opts = self._options()
             if self.boundary == "RECTANGLE" and pinned is not None:
                 loop_poly = polygon_loop_next(arrays.polygon_loop_start, arrays.polygon_sizes)[1]
@@ -149,7 +171,8 @@ class UV_OT_ddg_conformal_unwrap(bpy.types.Operator):
                 result = unwrap_mesh(
                     arrays.positions, arrays.loop_vertices, arrays.polygon_loop_start, arrays.polygon_sizes,
                     arrays.edges, arrays.seams, arrays.selected_polygons, arrays.triangle_loops,
-                    arrays.triangle_polygons, options=opts, uv_in=uv_in, pinned=pinned, arrange=not self.pack)
+                    arrays.triangle_polygons, options=opts, uv_in=uv_in, pinned=pinned, arrange=not self.pack,
+                    distortion=self.distortion_attributes)
             except (MeshError, ConformalError) as exc:
                 self.report({"ERROR"}, f"{obj.name}: {exc}")
                 raise _Refused from exc
@@ -169,6 +192,8 @@ class UV_OT_ddg_conformal_unwrap(bpy.types.Operator):
                                  replace=self.target == "ACTIVE", make_active=False)
                 if self.mark_seams and len(result.cut_edges):
                     _mark_seams(mesh, arrays, result.cut_edges)
+                if self.distortion_attributes:
+                    _write_distortion(mesh, result)
         finally:
             bpy.ops.object.mode_set(mode="EDIT")
         if self.pack:
@@ -216,6 +241,18 @@ def _mark_seams(mesh, arrays, cut_pairs):
     ek = edge_keys(arrays.edges[:, 0], arrays.edges[:, 1], n)
     seams = arrays.seams | np.isin(ek, edge_keys(cut_pairs[:, 0], cut_pairs[:, 1], n))
     mesh.edges.foreach_set("use_seam", seams)
+
+
+def _owned_attributes(mesh) -> set:
+    return set(filter(None, str(mesh.get(OWNED_ATTRIBUTES, "")).split(",")))
+
+
+def _write_distortion(mesh, result):
+    """Per-face σ1/σ2 and centred log area ratio of the unwrapped faces (others keep their values)."""
+    done = np.isfinite(result.polygon_qc)
+    writers.write_face_attribute(mesh, ATTR_QC, np.nan_to_num(result.polygon_qc, nan=0.0), mask=done)
+    writers.write_face_attribute(mesh, ATTR_LOG_AREA, np.nan_to_num(result.polygon_log_area, nan=0.0), mask=done)
+    mesh[OWNED_ATTRIBUTES] = ",".join(sorted(_owned_attributes(mesh) | {ATTR_QC, ATTR_LOG_AREA}))
 
 
 def _menu(self, context):

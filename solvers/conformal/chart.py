@@ -15,8 +15,12 @@ The steps (course notes ch. 10):
    evenly along the boundary preferring sharp turns).
 3. *Solve* (§3.1): Newton on the convex energy (:func:`.newton.solve_conformal`),
    with Ptolemy flips where the 2008 method leaves degenerate triangles.
-4. *Cones* (§5.1): greedily at ``argmax |u|`` as free cones (``u = 0``);
-   ``'COUNT'`` places ``cone_count``, ``'AUTO'`` adds them until
+4. *Cones* (§5.1): greedily as free cones (``u = 0``); ``'COUNT'`` places
+   ``cone_count``, each where it most reduces the area distortion the
+   solution would have (the §5.1 greedy rule applied to the measured
+   quantity, :func:`.cones.area_greedy_cone`), and also by the literal
+   ``argmax |u|`` rule, keeping the set with less area distortion
+   (``cone_rule='MAX_U'``: the literal rule only); ``'AUTO'`` adds them at ``argmax |u|`` until
    ``max |u| ≤ max_scale`` (at most ``cone_count``). Without cones the scale
    range is still capped at ``scale_cap`` by adding cones, reported. Each cone
    is joined to the boundary along a shortest path, cut for the layout.
@@ -31,13 +35,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..mesh_checks import validate_triangle_mesh
 from . import energy as en
-from .cones import next_cone, quantize_cone_angles
+from .cones import area_deviation, area_greedy_cone, next_cone, quantize_cone_angles
 from .intrinsic import Triangulation
 from .layout import corners_to_vertices, layout_corners
-from .newton import MIN_ANGLE, ConformalError, solve_conformal
+from .newton import MIN_ANGLE, ConformalError, factorize_spd, solve_conformal
 from .repair import RepairReport, repair_uv
 from .topology import (
     boundary_halfedges,
@@ -54,6 +59,7 @@ __all__ = ["ChartOptions", "ChartResult", "unwrap_chart", "BOUNDARY_MODES", "CON
 
 BOUNDARY_MODES = ("FREE", "RECTANGLE")
 CONE_MODES = ("OFF", "COUNT", "AUTO")
+CONE_RULES = ("AREA", "MAX_U")
 #: ‖∇E‖∞ and Newton steps of the intermediate solves during greedy cone placement
 CONE_PLACEMENT_TOL = 1e-4
 CONE_PLACEMENT_STEPS = 2
@@ -68,6 +74,10 @@ class ChartOptions:
     flips : Ptolemy flips ``'AUTO'`` / ``'ALWAYS'`` / ``'NEVER'``; tol: ``‖∇E‖∞`` target.
     scale_cap : largest ``|u|`` accepted without cones (cones are added beyond it).
     max_auto_cones : upper limit on cones added for the ``scale_cap``.
+    cone_rule : how ``'COUNT'`` places its cones: ``'AREA'`` (greedily by least predicted area
+        distortion, :func:`.cones.area_greedy_cone`, and by ``argmax |u|``; the better set is kept)
+        or ``'MAX_U'`` (``argmax |u|``, §5.1 literally).
+        ``'AUTO'`` and the ``scale_cap`` always use ``argmax |u|`` (their stopping rule is ``|u|``).
     """
 
     boundary: str = "FREE"
@@ -81,6 +91,7 @@ class ChartOptions:
     tol: float = 1e-10
     scale_cap: float = 8.0
     max_auto_cones: int = 32
+    cone_rule: str = "AREA"
     repair: bool = True
     validate: bool = True
     forbidden_edges: np.ndarray | None = None  # edge_keys of n-gon diagonals: never cut
@@ -90,6 +101,8 @@ class ChartOptions:
             raise ValueError(f"boundary must be one of {BOUNDARY_MODES}, not {self.boundary!r}")
         if self.cone_mode not in CONE_MODES:
             raise ValueError(f"cone_mode must be one of {CONE_MODES}, not {self.cone_mode!r}")
+        if self.cone_rule not in CONE_RULES:
+            raise ValueError(f"cone_rule must be one of {CONE_RULES}, not {self.cone_rule!r}")
         if self.cone_count < 0 or not np.isfinite(self.max_scale) or self.max_scale <= 0:
             raise ValueError("cone_count must be ≥ 0 and max_scale > 0")
 
@@ -322,19 +335,46 @@ def unwrap_chart(vertices: np.ndarray, faces: np.ndarray, options: ChartOptions 
         limit, threshold = opt.cone_count, opt.max_scale
     else:
         limit, threshold = opt.max_auto_cones, opt.scale_cap
-    while len(cones) < limit and float(np.abs(res.u).max()) > max(threshold, 1e-6):
-        c = next_cone(res.u, candidates)
-        if c < 0:
-            break
-        cones.append(c)
-        candidates[c] = False
-        fixed[c] = True
-        start = res.u.copy()
-        start[c] = 0.0
-        # placement needs only argmax |u|: two warm-started Newton steps of the 2008 energy (ch. 10 §5.1
-        # uses one); the final solve below is to full accuracy
-        res = solve(tri, d_to_q, fixed, theta, start, tol=CONE_PLACEMENT_TOL, max_iter=CONE_PLACEMENT_STEPS,
-                    flips="NEVER")
+    by_area = opt.cone_mode == "COUNT" and opt.cone_rule == "AREA"
+    if by_area:
+        q_pos = vertices[q_src]
+        p3 = vertices[faces]
+        q_area = 0.5 * np.linalg.norm(np.cross(p3[:, 1] - p3[:, 0], p3[:, 2] - p3[:, 0]), axis=1)
+        n_d = len(d_src)
+        to_q = sp.csr_matrix((np.ones(n_d), (np.arange(n_d), d_to_q)), shape=(n_d, n_q))
+
+    def place_cones(rule, res, fixed, candidates):
+        """Greedy placement by ``rule`` from the cone-free solution; ``(cones, res, fixed)``."""
+        fixed, candidates, cones = fixed.copy(), candidates.copy(), []
+        while len(cones) < limit and float(np.abs(res.u).max()) > max(threshold, 1e-6):
+            if rule == "AREA":
+                t_now = res.triangulation
+                cot = en.triangle_cotangents(t_now.corner_lam(res.u[d_to_q]))
+                H = to_q.T @ en.cotan_matrix(t_now.faces, cot, n_d, scale=0.25) @ to_q
+                c, _ = area_greedy_cone(res.u, fixed, candidates, H, q_faces, q_area, q_pos, factorize_spd)
+            else:
+                c = next_cone(res.u, candidates)
+            if c < 0:
+                break
+            cones.append(c)
+            candidates[c] = False
+            fixed[c] = True
+            start = res.u.copy()
+            start[c] = 0.0
+            # placement needs only the next choice: two warm-started Newton steps of the 2008 energy (ch. 10
+            # §5.1 uses one); the final solve below is to full accuracy
+            res = solve(tri, d_to_q, fixed, theta, start, tol=CONE_PLACEMENT_TOL, max_iter=CONE_PLACEMENT_STEPS,
+                        flips="NEVER")
+        return cones, res, fixed
+
+    if by_area:
+        # greedy is not optimal: the area rule wins on scans (Nefertiti 0.46 against 0.80 for argmax |u|),
+        # argmax |u| on a few smooth shapes (Spot 0.67 against 0.69); keep the set with less area distortion
+        placed = [place_cones(rule, res, fixed, candidates) for rule in ("AREA", "MAX_U")]
+        spread = [area_deviation(r.u, q_faces, q_area) for _, r, _ in placed]
+        cones, res, fixed = placed[int(np.argmin(spread))]
+    else:
+        cones, res, fixed = place_cones("MAX_U", res, fixed, candidates)
     if opt.cone_mode == "OFF" and cones:
         notes.append(f"added {len(cones)} cones to keep |u| ≤ {opt.scale_cap:g}")
     cones_q = np.array(cones, np.int64)

@@ -4,7 +4,25 @@ A *free cone* is a vertex whose ``u`` is fixed at 0 and whose angle sum is
 left free (§4.2): the limit of a tiny hole with natural boundary conditions.
 Greedy placement puts the next cone at ``argmax |u|`` of the current solution
 and re-solves (warm started), which reduces the variation of ``u`` — the
-length distortion — most where it is worst.
+length distortion — most where it is worst (:func:`next_cone`).
+
+:func:`area_greedy_cone` applies the same greedy rule to the quantity that
+is measured, the area distortion: the area-weighted standard deviation of
+``log(A_uv/A_3D) ≈ 2 ū_t`` (``ū_t`` the mean ``u`` of a triangle's corners)
+after removing its mean. ``|u|`` is measured from the scale of the fixed
+vertices (the boundary, or the slit of a closed surface), which the standard
+deviation does not see: on the Nefertiti scan cut open by a slit, the first
+four ``argmax |u|`` cones (``u`` from −3.1 to −2.1, 24–53 mean edge lengths
+from the slit) leave the standard deviation at 1.00–1.05, no better than
+without cones (0.99). A cone at ``c`` changes ``u``
+to first order by one Newton step, ``u' = u − u_c g/g_c`` with
+``H_FF g = e_c`` (``H`` the Hessian, eq. 10, ``F`` the free vertices), so each
+candidate's resulting deviation is one back-substitution with one
+factorisation; the candidates are the local maxima of ``|u|`` and of
+``|u − ū|``. Measured on that scan (100k faces, 8 cones): area std 0.465
+against 0.798 for ``argmax |u|`` (ABF++: 0.977); the prediction is within
+0.3 % of the laid-out value (``log(A_uv/A_3D)`` correlates with ``2 ū_t`` at
+0.996, so neither slivers, the repair step nor the cone cuts contribute).
 
 Quantisation rounds each cone's angle sum to the nearest positive multiple of
 π/2; when the angle sums are all prescribed (no fixed ``u``), Gauss–Bonnet
@@ -16,10 +34,100 @@ rounding error).
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
-__all__ = ["quantize_cone_angles", "next_cone"]
+__all__ = ["quantize_cone_angles", "next_cone", "area_greedy_cone", "area_deviation", "cone_updates"]
 
 QUARTER = 0.5 * np.pi
+#: candidates of :func:`area_greedy_cone`: this many local maxima of each of ``|u|`` and ``|u − ū|`` …
+AREA_CANDIDATES = 30
+#: … at least this fraction of ``sqrt(total 3D area)`` apart
+AREA_CANDIDATE_SPACING = 0.07
+
+
+def area_deviation(u: np.ndarray, face_vertices: np.ndarray, face_areas: np.ndarray) -> np.ndarray:
+    """Predicted area distortion: area-weighted std of ``2 ū_t`` about its weighted mean.
+
+    ``u (n,)`` or ``(n, k)`` (one column per candidate); ``face_vertices (m, 3)``;
+    ``face_areas (m,)`` 3D areas. Returns a float or ``(k,)``.
+    """
+    m = len(face_vertices)
+    average = sp.csr_matrix((np.full(3 * m, 2.0 / 3.0), (np.repeat(np.arange(m), 3), face_vertices.ravel())),
+                            shape=(m, len(u)))
+    two_mean = average @ u  # (m,) or (m, k): 2 ū_t
+    w = face_areas / face_areas.sum()
+    w = w.reshape((-1,) + (1,) * (two_mean.ndim - 1))
+    mean = (w * two_mean).sum(axis=0)
+    return np.sqrt(np.maximum((w * (two_mean - mean) ** 2).sum(axis=0), 0.0))
+
+
+def _spread_maxima(score, candidates, positions, tree, radius, count):
+    """Up to ``count`` candidates with the largest ``score``, each ``radius`` away from the ones before."""
+    s = np.where(candidates, score, -np.inf)
+    out = []
+    for _ in range(count):  # one step per candidate picked (count is small)
+        c = int(np.argmax(s))
+        if not np.isfinite(s[c]):
+            break
+        out.append(c)
+        s[tree.query_ball_point(positions[c], radius)] = -np.inf
+    return out
+
+
+def cone_updates(u: np.ndarray, fixed: np.ndarray, vertices: np.ndarray, hessian: sp.spmatrix, factorize) -> np.ndarray:
+    """First-order change of ``u`` ``(n, k)`` when each of the free ``vertices (k,)`` becomes a free cone.
+
+    Fixing ``u_c`` at 0 (from ``u_c``) and re-solving moves the solution by
+    ``δu = −u_c g/g_c`` where ``H_FF g = e_c`` over the free vertices ``F``
+    (``g`` is zero on the fixed vertices): the linearisation of ``∇_F E = 0``
+    (``H δu = 0`` on ``F`` except ``c``, ``δu_c = −u_c``). ``hessian (n, n)`` is eq. (10) at ``u``.
+    Columns whose ``g_c ≤ 0`` (a vertex cut off from the rest) are NaN.
+    """
+    u = np.asarray(u, float)
+    vertices = np.asarray(vertices, np.int64)
+    free = np.flatnonzero(~np.asarray(fixed, bool))
+    solve = factorize(sp.csr_matrix(hessian)[free][:, free])
+    rhs = np.zeros((len(free), len(vertices)))
+    rhs[np.searchsorted(free, vertices), np.arange(len(vertices))] = 1.0
+    g = np.zeros((len(u), len(vertices)))
+    g[free] = solve(rhs).reshape(len(free), len(vertices))
+    gc = g[vertices, np.arange(len(vertices))]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(gc > 0, -u[vertices] / gc, np.nan)
+    return g * scale[None, :]
+
+
+def area_greedy_cone(u: np.ndarray, fixed: np.ndarray, candidates: np.ndarray, hessian: sp.spmatrix,
+                     face_vertices: np.ndarray, face_areas: np.ndarray, positions: np.ndarray,
+                     factorize, *, count: int = AREA_CANDIDATES):
+    """The candidate whose cone most reduces the predicted area distortion: ``(vertex, predicted std)``.
+
+    u : ``(n,)`` current solution (converged or nearly so) with ``fixed (n,)`` vertices;
+    candidates : ``(n,)`` bool (a subset of the free vertices); hessian : ``(n, n)`` eq. (10) at ``u``;
+    face_vertices ``(m, 3)``, face_areas ``(m,)``, positions ``(n, 3)``: the 3D triangles;
+    factorize : ``A ↦ solve`` for a sparse SPD matrix (:func:`.newton.factorize_spd`).
+    Returns ``(-1, nan)`` if there is no candidate. The prediction is the
+    first-order update :func:`cone_updates`, see the module docstring.
+    """
+    u = np.asarray(u, float)
+    if not candidates.any():
+        return -1, float("nan")
+    area = float(face_areas.sum())
+    tree = cKDTree(positions)
+    radius = AREA_CANDIDATE_SPACING * np.sqrt(area)
+    w = face_areas / area
+    ubar = float(np.sum(w * u[face_vertices].mean(axis=1)))
+    pool = np.unique(np.concatenate([
+        _spread_maxima(np.abs(u), candidates, positions, tree, radius, count),
+        _spread_maxima(np.abs(u - ubar), candidates, positions, tree, radius, count),
+    ])).astype(np.int64)
+    pred = area_deviation(u[:, None] + cone_updates(u, fixed, pool, hessian, factorize), face_vertices, face_areas)
+    pred = np.where(np.isfinite(pred), pred, np.inf)
+    best = int(np.argmin(pred))
+    if not np.isfinite(pred[best]):
+        return -1, float("nan")
+    return int(pool[best]), float(pred[best])
 
 
 def next_cone(u: np.ndarray, candidates: np.ndarray) -> int:

@@ -21,7 +21,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["TriangleDistortion", "triangle_distortion", "QualityReport", "uv_quality", "DEGENERATE_TOL"]
+__all__ = ["TriangleDistortion", "triangle_distortion", "QualityReport", "uv_quality", "polygon_distortion",
+           "DEGENERATE_TOL"]
 
 DEGENERATE_TOL = 1e-12
 
@@ -85,10 +86,13 @@ class QualityReport:
         return asdict(self)
 
 
-def uv_quality(p3: np.ndarray, uv: np.ndarray, island: np.ndarray | None = None, *, float32: bool = True) -> QualityReport:
-    """Quality of a UV map given per-corner 3D positions and UVs (``island (m,)`` labels, default one).
+def _triangle_terms(p3, uv, island, float32):
+    """Shared by :func:`uv_quality` and :func:`polygon_distortion`.
 
-    ``float32=True`` first rounds the UVs to float32, as Blender stores them.
+    Returns ``(d, island, n_isl, degenerate, ok, w, dev)``: the per-triangle
+    distortion, compact island labels, zero-area mask, the triangles that count,
+    their 3D-area weights (0 elsewhere) and ``log(A_uv/A_3D)`` minus the island's
+    weighted mean.
     """
     uv = np.asarray(uv, float)
     if float32:
@@ -106,17 +110,48 @@ def uv_quality(p3: np.ndarray, uv: np.ndarray, island: np.ndarray | None = None,
         np.maximum.at(hi[:, axis], corner_island, flat_uv[:, axis])
     diag2 = ((hi - lo) ** 2).sum(1)
     degenerate = np.abs(2 * d.area_uv) <= DEGENERATE_TOL * diag2[island]
-    positive = np.bincount(island, weights=(d.area_uv > 0) & ~degenerate, minlength=n_isl)
-    negative = np.bincount(island, weights=(d.area_uv < 0) & ~degenerate, minlength=n_isl)
-    majority_positive = positive >= negative
-    flipped = ~degenerate & np.where(majority_positive[island], d.area_uv < 0, d.area_uv > 0)
     ok = ~degenerate & np.isfinite(d.qc) & (d.area3d > 0)
     w = np.where(ok, d.area3d, 0.0)
-    mean_qc = float(np.sum(w * np.where(ok, d.qc, 0)) / w.sum()) if w.sum() > 0 else float("nan")
-    max_qc = float(d.qc[ok].max()) if ok.any() else float("nan")
     la = np.where(ok, d.log_area, 0.0)
     wi = np.bincount(island, weights=w, minlength=n_isl)
     mean_i = np.bincount(island, weights=w * la, minlength=n_isl) / np.maximum(wi, 1e-300)
     dev = la - mean_i[island]
+    return d, island, n_isl, degenerate, ok, w, dev
+
+
+def uv_quality(p3: np.ndarray, uv: np.ndarray, island: np.ndarray | None = None, *, float32: bool = True) -> QualityReport:
+    """Quality of a UV map given per-corner 3D positions and UVs (``island (m,)`` labels, default one).
+
+    ``float32=True`` first rounds the UVs to float32, as Blender stores them.
+    """
+    m = len(uv)
+    d, island, n_isl, degenerate, ok, w, dev = _triangle_terms(p3, uv, island, float32)
+    positive = np.bincount(island, weights=(d.area_uv > 0) & ~degenerate, minlength=n_isl)
+    negative = np.bincount(island, weights=(d.area_uv < 0) & ~degenerate, minlength=n_isl)
+    majority_positive = positive >= negative
+    flipped = ~degenerate & np.where(majority_positive[island], d.area_uv < 0, d.area_uv > 0)
+    mean_qc = float(np.sum(w * np.where(ok, d.qc, 0)) / w.sum()) if w.sum() > 0 else float("nan")
+    max_qc = float(d.qc[ok].max()) if ok.any() else float("nan")
     area_std = float(np.sqrt(np.sum(w * dev**2) / w.sum())) if w.sum() > 0 else float("nan")
     return QualityReport(mean_qc, max_qc, area_std, int(flipped.sum()), int(degenerate.sum()), m)
+
+
+def polygon_distortion(p3: np.ndarray, uv: np.ndarray, island: np.ndarray | None, triangle_polygon: np.ndarray,
+                       n_polygons: int, *, float32: bool = True):
+    """Per-polygon distortion for display: ``(qc (P,), log_area (P,))``.
+
+    For each polygon the 3D-area-weighted mean over its triangles
+    (``triangle_polygon (m,)``) of ``qc = σ1/σ2`` and of ``log(A_uv/A_3D)``
+    minus its island's area-weighted mean — the quantities whose mean and
+    standard deviation :func:`uv_quality` reports. Polygons without a
+    (non-degenerate) triangle get NaN. A triangle is its own polygon when
+    ``triangle_polygon = arange(m)``.
+    """
+    d, island, n_isl, degenerate, ok, w, dev = _triangle_terms(p3, uv, island, float32)
+    tp = np.asarray(triangle_polygon, np.int64)
+    wp = np.bincount(tp, weights=w, minlength=n_polygons)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        qc = np.bincount(tp, weights=w * np.where(ok, d.qc, 0.0), minlength=n_polygons) / wp
+        log_area = np.bincount(tp, weights=w * dev, minlength=n_polygons) / wp
+    has = wp > 0
+    return np.where(has, qc, np.nan), np.where(has, log_area, np.nan)

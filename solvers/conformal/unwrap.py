@@ -16,7 +16,10 @@ here imports bpy. Steps:
    the other islands are scaled so their UV area equals their 3D area and
    placed side by side in rows (Blender's packer replaces this placement when
    the operator packs);
-4. quality (:mod:`.quality`) of the result, as stored (float32).
+4. quality (:mod:`.quality`) of the result, as stored (float32); with
+   ``distortion=True`` also per polygon (``qc = σ1/σ2`` and the log area
+   ratio about its island's mean, n-gons the area-weighted mean of their
+   triangles) for the operator's distortion attributes.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import numpy as np
 from ..mesh_checks import MeshError, validate_triangle_mesh
 from .chart import ChartOptions, unwrap_chart
 from .islands import Islands, polygon_loop_next, split_islands
-from .quality import QualityReport, uv_quality
+from .quality import QualityReport, polygon_distortion, uv_quality
 from .topology import edge_keys
 
 __all__ = ["IslandReport", "UnwrapResult", "unwrap_mesh", "align_to_pins", "arrange_islands"]
@@ -59,6 +62,8 @@ class UnwrapResult:
 
     uv : ``(l, 2)`` float64 (unselected loops keep ``uv_in`` or NaN); loop_mask ``(l,)`` loops written.
     cut_edges : ``(c, 2)`` mesh vertex pairs the solver cut (cut graphs, cone paths).
+    polygon_qc, polygon_log_area : ``(p,)`` per-polygon σ1/σ2 and log(A_uv/A_3D) minus the island's
+        area-weighted mean (NaN for polygons not unwrapped); None unless ``distortion=True``.
     """
 
     uv: np.ndarray
@@ -71,6 +76,8 @@ class UnwrapResult:
     seconds: float
     triangle_island: np.ndarray
     triangle_loops: np.ndarray
+    polygon_qc: np.ndarray | None = None
+    polygon_log_area: np.ndarray | None = None
 
     def summary(self) -> str:
         """The operator's report line."""
@@ -176,6 +183,7 @@ def unwrap_mesh(
     uv_in: np.ndarray | None = None,
     pinned: np.ndarray | None = None,
     arrange: bool = True,
+    distortion: bool = False,
 ) -> UnwrapResult:
     """Conformally unwrap the selected polygons; see the module docstring.
 
@@ -199,7 +207,7 @@ def unwrap_mesh(
         raise MeshError(f"Cannot unwrap: {len(isl.nonmanifold_edges)} non-manifold edges (used by more than two selected faces).")
     uv_vert_pos = positions[isl.uv_vertex_source]
     validate_triangle_mesh(uv_vert_pos, isl.triangles)  # raises MeshError with the user-facing sentence
-    loop_next, _ = polygon_loop_next(polygon_loop_start, polygon_sizes)
+    loop_next, loop_poly = polygon_loop_next(polygon_loop_start, polygon_sizes)
     internal = _internal_edge_keys(isl, loop_next, len(isl.uv_vertex_source))
     n_uv = len(isl.uv_vertex_source)
     t_count = len(isl.triangles)
@@ -268,9 +276,13 @@ def unwrap_mesh(
     loop_mask = np.zeros(n_loops, bool)
     loop_mask[isl.triangle_loops.ravel()] = True
     quality = uv_quality(p3, uv[isl.triangle_loops], tri_isl)
+    poly_qc = poly_la = None
+    if distortion:
+        poly_qc, poly_la = polygon_distortion(p3, uv[isl.triangle_loops], tri_isl,
+                                              loop_poly[isl.triangle_loops[:, 0]], len(polygon_sizes))
     cuts = np.unique(np.sort(np.concatenate(cut_pairs), axis=1), axis=0) if cut_pairs else np.zeros((0, 2), np.int64)
     return UnwrapResult(
         uv=uv, loop_mask=loop_mask, islands=reports, cut_edges=cuts, quality=quality, iterations=iterations,
         max_abs_u=max_u, seconds=time.perf_counter() - t0, triangle_island=tri_isl,
-        triangle_loops=isl.triangle_loops,
+        triangle_loops=isl.triangle_loops, polygon_qc=poly_qc, polygon_log_area=poly_la,
     )

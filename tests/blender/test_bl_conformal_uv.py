@@ -282,3 +282,130 @@ def test_poll_menus_and_undo(scene):
     assert defaults == dict(boundary="FREE", cone_mode="OFF", cone_count=8, max_scale=5.0, quantize_cones=False,
                             target="NEW", pack=True, mark_seams=False)
     assert props["margin"].default == pytest.approx(0.001)
+
+
+# --- distortion attributes ------------------------------------------------------------------------
+
+QC_ATTR, LOG_AREA_ATTR = "ddg_conformal_qc", "ddg_conformal_log_area"
+
+
+def _face_attribute(mesh, name):
+    attr = mesh.attributes[name]
+    assert (attr.domain, attr.data_type) == ("FACE", "FLOAT")
+    out = np.empty(len(mesh.polygons), np.float32)
+    attr.data.foreach_get("value", out)
+    return out.astype(float)
+
+
+def _expected_face_distortion(addon_module, obj, face_mask):
+    """Per-polygon σ1/σ2 and centred log(A_uv/A_3D) from the UV map as stored, by quality.py's formulas."""
+    q = addon_module("solvers.conformal.quality")
+    me = obj.data
+    me.calc_loop_triangles()
+    t = len(me.loop_triangles)
+    tl = np.empty(3 * t, np.int32)
+    me.loop_triangles.foreach_get("loops", tl)
+    tv = np.empty(3 * t, np.int32)
+    me.loop_triangles.foreach_get("vertices", tv)
+    tp = np.empty(t, np.int32)
+    me.loop_triangles.foreach_get("polygon_index", tp)
+    co = np.empty(3 * len(me.vertices), np.float32)
+    me.vertices.foreach_get("co", co)
+    keep = face_mask[tp]
+    tl, tv, tp = tl.reshape(-1, 3)[keep], tv.reshape(-1, 3)[keep], tp[keep]
+    d = q.triangle_distortion(co.reshape(-1, 3).astype(float)[tv], _uv(me, LAYER)[tl])
+    w = d.area3d
+    dev = d.log_area - np.sum(w * d.log_area) / w.sum()  # one island
+    n = len(me.polygons)
+    wp = np.bincount(tp, w, n)
+    return np.bincount(tp, w * d.qc, n)[face_mask] / wp[face_mask], np.bincount(tp, w * dev, n)[face_mask] / wp[face_mask]
+
+
+def test_distortion_attributes_on_a_flat_grid_are_one_and_zero(scene):
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=8, y_subdivisions=8, size=2.0)  # quads: two triangles each
+    obj = bpy.context.object
+    _edit_all()
+    assert bpy.ops.uv.ddg_conformal_unwrap() == {"FINISHED"}  # off by default: no attributes
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert QC_ATTR not in obj.data.attributes and LOG_AREA_ATTR not in obj.data.attributes
+    _edit_all()
+    assert bpy.ops.uv.ddg_conformal_unwrap(distortion_attributes=True) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    qc, la = _face_attribute(obj.data, QC_ATTR), _face_attribute(obj.data, LOG_AREA_ATTR)
+    assert len(qc) == 64 and np.abs(qc - 1).max() < 1e-5 and np.abs(la).max() < 1e-5  # float32 UVs
+
+
+def test_distortion_attributes_on_a_sphere_cap_match_quality_py(scene, addon_module):
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=1.0)
+    obj = bpy.context.object
+    me = obj.data
+    centre = np.empty(3 * len(me.polygons), np.float32)
+    me.polygons.foreach_get("center", centre)
+    cap = centre.reshape(-1, 3)[:, 2] > 0.3  # the pole's triangle fan and quad rings: one disk
+    _edit_all()
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me.polygons.foreach_set("select", cap)
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert bpy.ops.uv.ddg_conformal_unwrap(distortion_attributes=True) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    qc, la = _face_attribute(me, QC_ATTR), _face_attribute(me, LOG_AREA_ATTR)
+    want_qc, want_la = _expected_face_distortion(addon_module, obj, cap)
+    assert "1 islands" in scene.ddg.last_report and "edges cut" not in scene.ddg.last_report  # a disk
+    assert np.abs(qc[cap] - want_qc).max() < 1e-4 and np.abs(la[cap] - want_la).max() < 1e-4
+    assert np.all(qc[~cap] == 0) and np.all(la[~cap] == 0)  # faces not unwrapped keep the new attribute's 0
+    # a sphere cap is not flat: nearly conformal (measured qc 1.009–1.127 on these coarse faces), the pole
+    # shrinks against the rim
+    assert 1 <= qc[cap].min() and qc[cap].max() < 1.2 and la[cap].max() - la[cap].min() > 0.3
+    ring_pole = np.argmax(centre.reshape(-1, 3)[:, 2])
+    assert la[ring_pole] < 0 < la[cap][np.argmin(centre.reshape(-1, 3)[cap, 2])]
+
+
+def test_distortion_attributes_never_overwrite_a_users_attribute(scene):
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=4, y_subdivisions=4, size=2.0)
+    obj = bpy.context.object
+    me = obj.data
+    user = me.attributes.new(QC_ATTR, "FLOAT", "FACE")
+    user.data.foreach_set("value", np.full(len(me.polygons), 42.0, np.float32))
+    _edit_all()
+    with pytest.raises(RuntimeError, match="was not made by this unwrap"):
+        bpy.ops.uv.ddg_conformal_unwrap(distortion_attributes=True)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert LAYER not in me.uv_layers and LOG_AREA_ATTR not in me.attributes  # nothing changed
+    assert np.all(_face_attribute(me, QC_ATTR) == 42.0)
+    # once renamed, the add-on creates its own and may update them on the next unwrap
+    me.attributes[QC_ATTR].name = "my_qc"
+    for _ in range(2):
+        _edit_all()
+        assert bpy.ops.uv.ddg_conformal_unwrap(distortion_attributes=True) == {"FINISHED"}
+        bpy.ops.object.mode_set(mode="OBJECT")
+        assert np.abs(_face_attribute(me, QC_ATTR) - 1).max() < 1e-5
+    assert np.all(_face_attribute(me, "my_qc") == 42.0)
+
+
+def test_undo_restores_the_uvs_of_the_active_layer(scene, addon_module):
+    """Edit Mode undo after an unwrap into the active map gives back the user's UVs exactly.
+
+    The bpy module pushes no undo step for Python-called operators (the window manager does that in
+    the UI), so the test pushes around the call as the UI does."""
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=1.0)
+    obj = bpy.context.object
+    me = obj.data
+    _seams_where(obj, lambda p: (np.abs(p[:, 1]) < 1e-6) & (p[:, 0] >= -1e-6))
+    before = _uv(me, "UVMap")
+    _edit_all()
+    window = bpy.context.window_manager.windows[0]
+    with bpy.context.temp_override(window=window):
+        bpy.ops.ed.undo_push(message="before unwrap")
+        assert bpy.ops.uv.ddg_conformal_unwrap(target="ACTIVE") == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="Conformal Unwrap")
+        bpy.ops.object.mode_set(mode="OBJECT")
+        changed = _uv(bpy.data.objects[obj.name].data, "UVMap")
+        assert np.abs(changed - before).max() > 1e-3  # the unwrap did write the active map
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.ed.undo()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = bpy.data.objects[obj.name].data
+    assert [layer.name for layer in me.uv_layers] == ["UVMap"]
+    assert np.array_equal(_uv(me, "UVMap"), before)
+    assert {"REGISTER", "UNDO"} <= set(bpy.types.UV_OT_ddg_conformal_unwrap.bl_options)

@@ -10,10 +10,11 @@ from solvers import geometry
 from solvers.conformal import energy as en
 from solvers.conformal import topology as tp
 from solvers.conformal.chart import ChartOptions, unwrap_chart
+from solvers.conformal import cones as cn
 from solvers.conformal.cones import quantize_cone_angles
 from solvers.conformal.intrinsic import Triangulation
 from solvers.conformal.layout import corners_to_vertices, layout_corners
-from solvers.conformal.newton import ConformalError, solve_conformal
+from solvers.conformal.newton import ConformalError, factorize_spd, solve_conformal
 from solvers.conformal.quality import uv_quality
 from solvers.conformal.repair import bad_triangles, repair_uv
 
@@ -239,6 +240,83 @@ def test_greedy_cones_reduce_the_scale_range():
         assert q.flips == 0 and q.degenerate == 0 and r.grad_inf < 1e-10
     qp, qc = uv_quality(v[f], plain.uv), uv_quality(v[f], counted.uv)
     assert qc.area_std < 0.5 * qp.area_std
+
+
+def _solved_cap(level, z_max):
+    v, f = _cap(level, z_max)
+    bnd = np.zeros(len(v), bool)
+    bnd[tp.boundary_halfedges(f).ravel()] = True
+    tri = Triangulation.from_mesh(f, vertices=v)
+    res = solve_conformal(tri, np.full(len(v), 2 * np.pi), bnd, tol=1e-13)
+    H = en.cotan_matrix(res.triangulation.faces, en.triangle_cotangents(res.triangulation.corner_lam(res.u)),
+                        len(v), scale=0.25)
+    p = v[f]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    return v, f, tri, bnd, res, H, area
+
+
+def _with_cone(tri, bnd, u, c, value):
+    fixed = bnd.copy()
+    fixed[c] = True
+    start = u.copy()
+    start[c] = value
+    return solve_conformal(tri, np.full(len(u), 2 * np.pi), fixed, u0=start, tol=1e-13).u
+
+
+def test_cone_updates_equal_finite_differences_of_the_solution():
+    # fixing u_c at (1 − ε) u_c moves the solution by ε · δu (cone_updates) to O(ε²)
+    v, f, tri, bnd, res, H, _ = _solved_cap(3, 0.5)
+    inner = np.flatnonzero(~bnd)
+    picks = inner[[0, len(inner) // 3, np.argmin(res.u[inner])]]
+    D = cn.cone_updates(res.u, bnd, picks, H, factorize_spd)
+    assert np.allclose(D[picks, np.arange(3)], -res.u[picks], rtol=1e-12)  # δu_c = −u_c
+    assert np.abs(D[bnd]).max() == 0.0
+    eps = 1e-5
+    for k, c in enumerate(picks):
+        fd = (_with_cone(tri, bnd, res.u, c, (1 - eps) * res.u[c]) - res.u) / eps
+        assert np.abs(fd - D[:, k]).max() < 1e-5 * np.abs(D[:, k]).max()  # measured 2–4e-7
+
+
+def test_area_rule_predicts_the_re_solved_area_distortion(monkeypatch):
+    # every interior vertex as a candidate: the first-order prediction against the full non-linear re-solve
+    v, f, tri, bnd, res, H, area = _solved_cap(2, 0.4)
+    inner = np.flatnonzero(~bnd)
+    pred = cn.area_deviation(res.u[:, None] + cn.cone_updates(res.u, bnd, inner, H, factorize_spd), f, area)
+    true = np.array([cn.area_deviation(_with_cone(tri, bnd, res.u, c, 0.0), f, area) for c in inner])
+    before = cn.area_deviation(res.u, f, area)
+    assert before > 0.5 and np.abs(pred - true).max() < 0.03 * before  # measured 0.013 of 0.53
+    monkeypatch.setattr(cn, "AREA_CANDIDATE_SPACING", 0.0)
+    c, p = cn.area_greedy_cone(res.u, bnd, ~bnd, H, f, area, v, factorize_spd, count=len(v))
+    assert c == inner[np.argmin(pred)] and p == pytest.approx(pred.min(), rel=1e-12)
+    assert true[np.searchsorted(inner, c)] <= true.min() + 0.01 * before
+    # the argmax |u| cone (§5.1 literally) is the cap's centre; the area rule does at least as well
+    c_max = cn.next_cone(res.u, ~bnd)
+    assert true[np.searchsorted(inner, c)] <= true[np.searchsorted(inner, c_max)] + 1e-12
+
+
+def _lobed_sphere():
+    v, f = icosphere(3)
+    r = 1 + 0.6 * np.maximum(v[:, 0], 0) ** 4 + 0.8 * np.maximum(-v[:, 1], 0) ** 4 + 0.5 * np.maximum(v[:, 2], 0) ** 6
+    return v * r[:, None], f
+
+
+def test_count_cones_by_area_beat_argmax_u_on_a_lobed_sphere():
+    v, f = _lobed_sphere()
+    out = {}
+    for rule in ("MAX_U", "AREA"):
+        r = unwrap_chart(v, f, ChartOptions(cone_mode="COUNT", cone_count=8, cone_rule=rule))
+        q = uv_quality(v[f], r.uv)
+        assert len(r.cones) == 8 and q.flips == 0 and q.degenerate == 0 and r.grad_inf < 1e-10
+        # the rule's proxy, std of 2 ū_t, is the laid-out std of log(A_uv/A_3D) (measured to 0.3 %)
+        p = v[f]
+        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+        assert cn.area_deviation(r.u, f, area) == pytest.approx(q.area_std, rel=0.01)
+        out[rule] = q.area_std
+    plain = uv_quality(v[f], unwrap_chart(v, f).uv).area_std
+    # measured: 0.987 without cones, 0.216 (argmax |u|), 0.189 (area rule)
+    assert out["AREA"] < 0.2 < out["MAX_U"] < 0.25 * plain
+    with pytest.raises(ValueError):
+        ChartOptions(cone_rule="NEAREST").check()
 
 
 def test_quantised_cones_are_multiples_of_a_quarter_turn():

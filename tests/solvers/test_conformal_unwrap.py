@@ -283,3 +283,30 @@ def test_options_flow_through_unwrap_mesh():
     assert on_box.all()
     with pytest.raises(ValueError):
         unwrap_mesh(**a, options=ChartOptions(boundary="SQUARE"))
+
+
+def test_polygon_distortion_for_the_attributes():
+    # flat quads: σ1/σ2 = 1 and centred log area 0 to float32 precision
+    v, polys, _ = quad_grid(6, 0.0)
+    res = unwrap_mesh(**polymesh(v, polys), distortion=True)
+    assert res.polygon_qc.shape == (36,) and np.abs(res.polygon_qc - 1).max() < 1e-5
+    assert np.abs(res.polygon_log_area).max() < 1e-5
+    assert unwrap_mesh(**polymesh(v, polys)).polygon_qc is None  # only when asked
+    # a bumpy quad grid, 40 of 64 quads selected: each quad is the 3D-area-weighted mean of its
+    # two triangles, computed here from triangle_distortion; the log area is centred on the island
+    v, polys, _ = quad_grid(8, 0.4)
+    arrays = polymesh(v, polys)
+    arrays["selected_polygons"] = np.arange(64) < 40
+    res = unwrap_mesh(**arrays, distortion=True)
+    tl, tp_ = arrays["triangle_loops"], arrays["triangle_polygons"]
+    sel = arrays["selected_polygons"][tp_]
+    d = triangle_distortion(v[arrays["loop_vertices"][tl[sel]]], res.uv[tl[sel]].astype(np.float32))
+    w = d.area3d
+    dev = d.log_area - np.sum(w * d.log_area) / w.sum()
+    wp = np.bincount(tp_[sel], w, 64)[:40]
+    assert np.allclose(res.polygon_qc[:40], np.bincount(tp_[sel], w * d.qc, 64)[:40] / wp, rtol=1e-12)
+    assert np.allclose(res.polygon_log_area[:40], np.bincount(tp_[sel], w * dev, 64)[:40] / wp, atol=1e-12)
+    assert np.isnan(res.polygon_qc[40:]).all() and np.isnan(res.polygon_log_area[40:]).all()
+    assert res.polygon_qc[:40].max() > 1.01 and np.ptp(res.polygon_log_area[:40]) > 0.1  # not trivially flat
+    # the pooled numbers are the report's: area-weighted mean of the per-triangle qc
+    assert np.sum(w * d.qc) / w.sum() == pytest.approx(res.quality.mean_qc, rel=1e-12)
