@@ -27,6 +27,12 @@ recorded before and after). Bars of issue 5:
   (rings of a fan around a centre vertex); two rings (in fact all of the
   rest) fixed; max radius error of the patch against a linear biharmonic fill
   (bar ≤ 0.002);
+* ``hole`` also fills the same hole as a Blender user would (Fill + Poke Faces: a one-vertex fan,
+  with the best error any cone over the rim can reach; and Fill + Poke + Subdivide + Beautify
+  Faces), each with the default tangential regulariser and without it (RELAX);
+* ``sphere`` — a clean icosphere over 10 steps (radial motion, bar 1e-4·R) and perturbed
+  icospheres run to convergence (radius std about the least-squares centre, bar 1e-3·R), with and
+  without the tangential regulariser;
 * ``drift`` — volume drift without the size constraint and behaviour
   without the line search, for context.
 
@@ -445,26 +451,138 @@ def bench_smoothers(quick):
     }
 
 
+def blender_fan(level=4, cuts=0, beautify=False, cap_degrees=30.0):
+    """The hole filled as a Blender user would: delete the cap, select the open boundary, Face › Fill
+    (one n-gon), Poke Faces (a fan around one centre vertex), then optionally Subdivide (``cuts``) and
+    Beautify Faces, all in Edit Mode; triangulated. Returns (positions, triangles, free): the free
+    vertices are the ones the fill created (the rim and everything outside stay fixed)."""
+    v, f = icosphere(level)
+    cap = v[:, 2] > np.cos(np.radians(cap_degrees))
+    kept = np.flatnonzero(~cap)
+    remap = -np.ones(len(v), np.int64)
+    remap[kept] = np.arange(len(kept))
+    faces = remap[f[~cap[f].any(axis=1)]]
+    obj = blender_object("holed", v[kept], faces)
+    n0 = len(obj.data.vertices)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_mode(type="EDGE")
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.mesh.select_non_manifold()
+    bpy.ops.mesh.edge_face_add()
+    bpy.ops.mesh.poke()
+    if cuts:
+        bpy.ops.mesh.subdivide(number_cuts=cuts)
+    if beautify:
+        bpy.ops.mesh.beautify_fill()
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.mesh.quads_convert_to_tris()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = obj.data
+    co = np.empty(3 * len(me.vertices))
+    me.vertices.foreach_get("co", co)
+    tri = np.empty(3 * len(me.polygons), np.int64)
+    me.polygons.foreach_get("vertices", tri)
+    bpy.data.objects.remove(obj)
+    free = np.zeros(len(me.vertices), bool)
+    free[n0:] = True
+    return co.reshape(-1, 3), tri.reshape(-1, 3), free
+
+
+def best_cone_error(x, f, centre):
+    """Least max surface distance |‖p‖ − 1| over the triangles of a one-vertex fan, over the apex
+    height on the axis (the apex itself can sit on the sphere: its vertex error can be 0)."""
+    spokes = f[(f == centre).any(axis=1)]
+    others = np.array([[u for u in t if u != centre] for t in spokes])
+    g = np.linspace(0, 1, 41)
+    uu, ww = np.meshgrid(g, g)
+    keep = uu + ww <= 1
+    uu, ww = uu[keep], ww[keep]
+
+    def error(z):
+        apex = np.array([0.0, 0.0, z])
+        a, b = x[others[:, 0]] - apex, x[others[:, 1]] - apex
+        p = apex + uu[None, :, None] * a[:, None] + ww[None, :, None] * b[:, None]
+        return float(np.abs(np.linalg.norm(p, axis=2) - 1).max())
+
+    heights = np.linspace(0.95, 1.1, 301)
+    errors = [error(z) for z in heights]
+    k = int(np.argmin(errors))
+    return {"apex_at_pole": error(1.0), "best_apex_z": float(heights[k]), "best": errors[k]}
+
+
 def bench_hole():
     out = {}
     x, f, cap = flat_cap(4)
     entry = {"fill": "the cap's own triangulation flattened onto the rim plane", "free_vertices": int(cap.sum()),
              "initial_error": radius_error(x, cap), "biharmonic_error": radius_error(biharmonic_fill(x, f, cap), cap)}
-    for c in (1.0, 3.0, 10.0):
-        t = time.perf_counter()
-        r = wm.willmore_fair(x, f, steps=300, step_size=c, fixed=~cap)
-        entry[f"c={c:g}"] = {"error": radius_error(r.positions, cap), "steps": r.steps, "converged": r.converged,
-                             "seconds": time.perf_counter() - t}
+    for mode in ("REGULARIZE", "RELAX"):
+        for c in (1.0, 3.0, 10.0):
+            t = time.perf_counter()
+            r = wm.willmore_fair(x, f, steps=300, step_size=c, fixed=~cap, tangential=mode)
+            key = f"c={c:g}" if mode == "REGULARIZE" else f"RELAX c={c:g}"
+            entry[key] = {"error": radius_error(r.positions, cap), "steps": r.steps, "converged": r.converged,
+                          "seconds": time.perf_counter() - t}
     entry["bar"] = 0.002
     out["flat_fill"] = entry
-    x, f, free = fan_cap(4)
-    entry = {"fill": "polar fan: rings of the rim's vertex count around a centre vertex",
-             "free_vertices": int(free.sum()), "initial_error": radius_error(x, free),
-             "biharmonic_error": radius_error(biharmonic_fill(x, f, free), free)}
-    for c in (1.0, 3.0):
-        r = wm.willmore_fair(x, f, steps=300, step_size=c, fixed=~free)
-        entry[f"c={c:g}"] = {"error": radius_error(r.positions, free), "steps": r.steps, "converged": r.converged}
-    out["polar_fan_fill"] = entry
+    fills = {
+        "polar_fan_fill": ("polar fan: rings of the rim's vertex count around a centre vertex (Fill, Inset "
+                           "repeatedly, Poke)", fan_cap(4)),
+        "one_vertex_fan": ("Blender: Fill + Poke Faces (one centre vertex)", blender_fan(4)),
+        "fan_subdivided_beautified": ("Blender: Fill + Poke + Subdivide (4 cuts) + Beautify Faces",
+                                      blender_fan(4, cuts=4, beautify=True)),
+    }
+    for name, (what, (x, f, free)) in fills.items():
+        entry = {"fill": what, "free_vertices": int(free.sum()), "initial_error": radius_error(x, free),
+                 "biharmonic_error": radius_error(biharmonic_fill(x, f, free), free)}
+        for mode in ("REGULARIZE", "RELAX"):
+            for c in (1.0, 3.0):
+                r = wm.willmore_fair(x, f, steps=300, step_size=c, fixed=~free, tangential=mode)
+                key = f"c={c:g}" if mode == "REGULARIZE" else f"RELAX c={c:g}"
+                entry[key] = {"error": radius_error(r.positions, free), "steps": r.steps, "converged": r.converged}
+        if name == "one_vertex_fan":
+            entry["geometric_bound"] = {
+                "vertex_error_possible": 0.0,
+                "surface_error_best_cone": best_cone_error(x, f, int(np.flatnonzero(free)[0])),
+                "note": "the centre can sit on the sphere, but no cone over the rim is within 0.002 of it",
+            }
+        entry["bar"] = 0.002
+        out[name] = entry
+    return out
+
+
+def bench_sphere():
+    """Bars (1)–(2) of the tests: a clean icosphere over 10 steps (no size constraint) and perturbed
+    icospheres run to convergence (radius std about the least-squares centre)."""
+    v, f = icosphere(4)
+    valence = np.bincount(f.ravel())
+    out = {"vertices": len(v)}
+    for mode in ("REGULARIZE", "RELAX"):
+        s = wm.WillmoreFairing(v, f, step_size=1.0, preserve="NONE", tolerance=0, tangential=mode)
+        for _ in range(10):
+            x = s.step()
+        radial = np.linalg.norm(x, axis=1) - 1
+        out[f"clean_10_steps_{mode}"] = {"radial_mean": float(radial.mean()), "radial_max": float(np.abs(radial).max()),
+                                         "valence5_radial": float(radial[valence == 5].mean())}
+    hbar = geo.mean_edge_length(v, f)
+
+    def spread(x):
+        a = np.column_stack([2 * x, np.ones(len(x))])
+        centre = np.linalg.lstsq(a, np.einsum("ij,ij->i", x, x), rcond=None)[0][:3]
+        r = np.linalg.norm(x - centre, axis=1)
+        return float(r.std() / r.mean())
+
+    for amp, seed in ((0.1, 1), (0.1, 2), (0.2, 0), (0.2, 3)):
+        x0 = v + amp * hbar * np.random.default_rng(seed).standard_normal(len(v))[:, None] * v
+        row = {"initial_spread": spread(x0)}
+        for mode in ("REGULARIZE", "RELAX"):
+            r = wm.willmore_fair(x0, f, steps=200, tangential=mode)
+            row[mode] = {"steps": r.steps, "spread": spread(r.positions), "W": r.willmore_after}
+        r = wm.willmore_fair(x0, f, steps=20)
+        row["REGULARIZE_20_steps"] = {"spread": spread(r.positions), "W": r.willmore_after}
+        r = wm.willmore_fair(x0, f, steps=200, tolerance=1e-7)
+        row["REGULARIZE_tolerance_1e-7"] = {"steps": r.steps, "spread": spread(r.positions)}
+        out[f"perturbed_amp{amp}_seed{seed}"] = row
+    out["bars"] = {"radius_std": 1e-3, "W_abs": 0.05, "normal_move": 1e-4}
     return out
 
 
@@ -520,6 +638,18 @@ def summary(r):
     out["hole_fill_radius_error"] = {"c=1": hole["c=1"]["error"], "c=3": hole["c=3"]["error"],
                                      "c=10": hole["c=10"]["error"], "linear_biharmonic": hole["biharmonic_error"],
                                      "bar": 0.002, "pass": min(hole["c=1"]["error"], hole["c=3"]["error"]) <= 0.002}
+    for name in ("polar_fan_fill", "one_vertex_fan", "fan_subdivided_beautified"):
+        e = r["hole"][name]
+        best = min(e["c=1"]["error"], e["c=3"]["error"])
+        out[f"hole_{name}_radius_error"] = {"best_of_c=1,3": best, "bar": 0.002, "pass": best <= 0.002}
+    sph = r["sphere"]
+    clean = sph["clean_10_steps_REGULARIZE"]
+    out["icosphere_10_steps_normal_move"] = {"mean": clean["radial_mean"], "max": clean["radial_max"], "bar": 1e-4,
+                                             "pass_mean": abs(clean["radial_mean"]) < 1e-4,
+                                             "pass_max": clean["radial_max"] < 1e-4}
+    spreads = {k: v["REGULARIZE"]["spread"] for k, v in sph.items() if k.startswith("perturbed")}
+    out["perturbed_icosphere_radius_std"] = {"converged": spreads, "bar": 1e-3,
+                                             "pass": {k: s < 1e-3 for k, s in spreads.items()}}
     nef = r["scaling"].get("nefertiti_100k")
     if nef:
         # CPU time sums all threads (numpy's BLAS may use both cores), so the bar is on wall time
@@ -549,7 +679,8 @@ def main():
     result = {"benchmark": "willmore_fairing", "machine_before": machine()}
     for name, fn in (("icosphere", bench_icosphere), ("scaling", lambda: bench_scaling(args.quick)),
                      ("vs_laplacian", lambda: bench_vs_laplacian(args.quick)),
-                     ("smoothers", lambda: bench_smoothers(args.quick)), ("hole", bench_hole), ("drift", bench_drift)):
+                     ("smoothers", lambda: bench_smoothers(args.quick)), ("hole", bench_hole),
+                     ("sphere", bench_sphere), ("drift", bench_drift)):
         t = time.perf_counter()
         result[name] = fn()
         print(f"{name}: {time.perf_counter() - t:.1f} s", file=sys.stderr, flush=True)

@@ -289,8 +289,9 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
         description="Rebuild and refactorise the implicit matrix at the current shape every this many steps (count; 0: once). Helps very large deformations",
     )
     tangential: EnumProperty(
-        name="Tangential", default="RELAX",
+        name="Tangential", default="REGULARIZE",
         items=[
+            ("REGULARIZE", "Regularize", "Vertices slide freely while that lowers the energy much, then move along their normals while a tangential regulariser evens out the triangles in the surface (the bending measure is then the same everywhere, so a sphere comes out round); the flow settles"),
             ("RELAX", "Relax, Then Settle", "Vertices slide freely while that lowers the energy much (irregular triangles relax), then move only along their normals so the flow settles"),
             ("NORMAL", "Normals Only", "Vertices move only along their normals: the triangulation's layout is kept"),
             ("FREE", "Free", "Vertices may always slide along the surface (the flow may not settle)"),

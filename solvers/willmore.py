@@ -51,11 +51,30 @@ On top of the course's scheme, for robustness at large steps:
   W 114 instead of 45 after 10 steps, and tangential noise turns into bumps),
   but at the end they make vertices creep along the surface, the energy
   keeps decreasing by ~1e-5 per step and the flow never settles.
-  ``'RELAX'`` (default) lets vertices move freely until a step lowers the
-  energy by less than ``relax_tolerance`` (1e-3) of it, then projects every
-  later update onto the vertex normals (``d ← N (Nᵀ(I + hQ̄)⁻¹N) Nᵀ(−∇E)``, still
-  a descent direction), after which the early stop ends the run;
-  ``'NORMAL'`` projects from the start, ``'FREE'`` never.
+  Worse, the energy's own minimiser depends on the layout: on an icosphere
+  the triangle shapes vary across each icosahedron face, ``E`` weighs
+  bending by a shape-dependent factor, and its minimiser is 1.2–1.5e-3·R off
+  round (levels 3–5) — the 12 valence-5 vertices sink by 4.6e-3·R within 10
+  steps. Re-laying the same sphere's vertices out by uniform Laplacian
+  relaxation lowers ``E`` (25.51 → 25.14 at 2,562 vertices, about the
+  minimum over all layouts, 25.14) and makes its minimiser round to 5e-5.
+  ``'REGULARIZE'`` (default, *tangential regulariser*): a noisy input
+  (a free first step would lower ``E`` by more than 2 %: noise, scans, the
+  cow 15 %, Nefertiti 3.8 %) first takes free steps while a step lowers ``E``
+  by more than ``relax_tolerance`` (1e-3) of it (noise and tangential
+  irregularity relax fast this way); a smooth input (an icosphere: 0.4 %)
+  instead has its layout relaxed once (``initial_sweeps`` umbrella sweeps in
+  the tangent planes, kept only if ``E`` drops). After that every update is
+  the Newton step projected onto the vertex normals
+  (``d ← N (Nᵀ(I + hQ̄)⁻¹N) Nᵀ(−∇E)``, still a descent direction) plus
+  ``relax_sweeps`` umbrella sweeps of the free interior vertices in their
+  tangent planes (with a second-order curvature correction that keeps them
+  on the surface, :meth:`WillmoreFairing._regularizer`), both under one
+  line search (the regulariser is dropped for a step where it would raise
+  ``E``, so ``E`` stays monotone). The regulariser vanishes once the layout
+  is even, so the flow settles; the early stop ends the run.
+  ``'RELAX'`` is the same without the regulariser (free, then normal
+  projection), ``'NORMAL'`` projects from the start, ``'FREE'`` never.
 * **early stop** — a step that lowers ``E`` by less than ``tolerance`` of it
   (or a line search that finds no lower energy) ends the run; ``steps`` is a cap.
 * **refactorisation** (optional) — rebuild ``Q̄`` at the current shape every
@@ -82,9 +101,9 @@ import scipy.sparse as sp
 
 from . import geometry as geo
 from . import hinges as hg
-from .curvature import angle_defects, boundary_vertex_mask, mean_curvature
-from .measures import count_boundary_loops, enclosed_volume, surface_area
-from .mesh_checks import validate_triangle_mesh
+from .curvature import angle_defects, mean_curvature
+from .measures import enclosed_volume, surface_area
+from .mesh_checks import edge_face_incidence, validate_triangle_mesh
 
 __all__ = [
     "PRESERVE_MODES",
@@ -101,7 +120,7 @@ __all__ = [
 ]
 
 PRESERVE_MODES = ("VOLUME", "AREA", "NONE")
-TANGENTIAL_MODES = ("RELAX", "NORMAL", "FREE")
+TANGENTIAL_MODES = ("REGULARIZE", "RELAX", "NORMAL", "FREE")
 
 
 # --- energy and gradient --------------------------------------------------------------
@@ -129,6 +148,7 @@ class PlateHingeKernel(hg.HingeCornerTables):
         super().__init__(faces, hinges)
         self.face_targets = np.concatenate([self.fa, self.fb])
         self.scatter_targets = np.concatenate([*self.corners, self.x1, self.x0])
+        self._corner_vertices = np.concatenate(self.corners)
 
     def _faces(self, x, comps=None):
         if comps is None:
@@ -221,6 +241,16 @@ class PlateHingeKernel(hg.HingeCornerTables):
     def area(self, x: np.ndarray) -> float:
         """Total area (length²)."""
         return 0.5 * float(np.sum(self._faces(x)[2]))
+
+    def area_weighted_vertex_normals(self, x: np.ndarray) -> np.ndarray:
+        """``Σ_{faces ∋ i} 2 A_f n_f`` ``(n, 3)`` (length²): twice the vertex vector area of the 1-ring."""
+        comps = [np.ascontiguousarray(x[:, d]) for d in range(3)]
+        p0, p1, p2 = ([np.take(c, idx) for c in comps] for idx in self.corners)
+        a = [p1[d] - p0[d] for d in range(3)]
+        b = [p2[d] - p0[d] for d in range(3)]
+        m = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+        targets = self._corner_vertices
+        return np.stack([np.bincount(targets, weights=np.tile(m[d], 3), minlength=self.n) for d in range(3)], axis=1)
 
     def face_normals(self, x: np.ndarray) -> np.ndarray:
         """Unit face normals ``(m, 3)`` at ``x`` (for the vertex normals of the projection)."""
@@ -371,9 +401,16 @@ class WillmoreFairing:
         keep their boundary vertices fixed").
     newton_iterations : inexact Newton iterations per backward-Euler step (≥ 1).
     line_search : backtrack on the energy so that it never increases.
-    tangential : ``'RELAX'``, ``'NORMAL'`` or ``'FREE'`` (module docstring).
-    relax_tolerance : for ``'RELAX'``: the relative energy decrease per step
-        below which updates are projected onto the normals from then on.
+    tangential : ``'REGULARIZE'``, ``'RELAX'``, ``'NORMAL'`` or ``'FREE'`` (module docstring).
+    relax_tolerance : for ``'REGULARIZE'`` and ``'RELAX'``: the relative energy
+        decrease per step below which updates are projected onto the normals
+        (and, for ``'REGULARIZE'``, the regulariser starts) from then on.
+    relax_sweeps : for ``'REGULARIZE'``: umbrella sweeps of the tangential
+        regulariser per step (count, ≥ 0; 0: none, only the one-time relaxation).
+    initial_sweeps : for ``'REGULARIZE'``: sweeps of the one-time relaxation of
+        the input's layout before the first step (count, ≥ 0).
+    free_phase : for ``'REGULARIZE'``: start with free steps (True) or project
+        onto the normals from the first step (False).
     tolerance : stop when a step lowers the hinge energy by less than this
         fraction of it (0 disables the early stop).
     max_move : trust region, in mean edge lengths: no vertex moves further in
@@ -388,7 +425,10 @@ class WillmoreFairing:
     fallback), ``constrained`` (whether the size constraint is applied),
     ``warnings``, ``notes``, ``report`` (validation), ``energy`` (current
     hinge energy), ``energy_history``, ``steps_done``, ``converged``,
-    ``projecting`` (updates are projected onto normals now). Nothing is
+    ``projecting`` (updates are projected onto normals now),
+    ``smooth_threshold`` (``'REGULARIZE'``: an input whose free first step
+    would lower ``E`` by less than this fraction, 0.02, counts as smooth and
+    skips the free phase). Nothing is
     factorised until :meth:`prepare` (called by the first :meth:`step`), so a
     progress bar can cover it.
 
@@ -399,8 +439,9 @@ class WillmoreFairing:
 
     def __init__(self, vertices, faces, *, step_size: float = 1.0, preserve: str = "VOLUME", fixed=None,
                  fix_boundary: bool | None = None, newton_iterations: int = 1, line_search: bool = True,
-                 tangential: str = "RELAX", relax_tolerance: float = 1e-3, tolerance: float = 1e-6,
-                 max_move: float = 0.5, refactor_every: int = 0, refactor_drift: float = 0.0):
+                 tangential: str = "REGULARIZE", relax_tolerance: float = 1e-3, tolerance: float = 1e-6,
+                 max_move: float = 0.5, refactor_every: int = 0, refactor_drift: float = 0.0,
+                 relax_sweeps: int = 10, initial_sweeps: int = 50, free_phase: bool = True):
         vertices = np.asarray(vertices, float)
         faces = np.asarray(faces, np.int64)
         if vertices.ndim != 2 or vertices.shape[1] != 3:
@@ -426,7 +467,9 @@ class WillmoreFairing:
         self.warnings = list(self.report.warnings)
         self.notes: list[str] = []
         self.rest_positions = vertices.copy()
-        self.closed = count_boundary_loops(faces, n) == 0
+        edges, _, edge_faces = edge_face_incidence(faces)  # once: closedness, boundary, edge length
+        boundary_edges = edges[edge_faces == 1]
+        self.closed = len(boundary_edges) == 0  # no boundary loop
 
         # -- fixed and free vertices
         used = np.bincount(faces.ravel(), minlength=n) > 0
@@ -435,13 +478,15 @@ class WillmoreFairing:
             raise ValueError(f"fixed must be a boolean array of {n} entries, got shape {user_fixed.shape}")
         if fix_boundary is None:
             fix_boundary = not user_fixed[used].any()
-        boundary = boundary_vertex_mask(faces, n)
+        boundary = np.zeros(n, bool)
+        boundary[boundary_edges.ravel()] = True
         fixed_mask = user_fixed | ~used
         if fix_boundary:
             fixed_mask |= boundary
         if not (~fixed_mask).any():
             raise ValueError("every vertex is fixed: nothing to fair (free some vertices or clear the fixed group)")
         self.fixed = fixed_mask
+        self.boundary = boundary
 
         # -- size constraint
         self.anchored = bool(fixed_mask[used].any())
@@ -461,13 +506,19 @@ class WillmoreFairing:
         self._target = self.volume_before if preserve == "VOLUME" else self.area_before
 
         # -- step and options
-        self.mean_edge_length = geo.mean_edge_length(vertices, faces)
+        self.mean_edge_length = float(geo.edge_lengths(vertices, edges).mean())
         self.step_size = float(step_size)
         self.h = self.step_size * self.mean_edge_length**2
         self.newton_iterations = int(newton_iterations)
         self.line_search = bool(line_search)
         self.tangential = tangential
-        self.projecting = tangential == "NORMAL"
+        self.projecting = tangential == "NORMAL" or (tangential == "REGULARIZE" and not free_phase)
+        if int(relax_sweeps) < 0 or int(initial_sweeps) < 0:
+            raise ValueError("relax_sweeps and initial_sweeps must be non-negative")
+        self.relax_sweeps = int(relax_sweeps) if tangential == "REGULARIZE" else 0
+        self.initial_sweeps = int(initial_sweeps) if tangential == "REGULARIZE" else 0
+        self._pre_relaxed = False
+        self.smooth_threshold = 0.02  # predicted relative decrease of a free first step (icosphere 0.004, noise ≥ 0.15)
         self.relax_tolerance = float(relax_tolerance)
         self.tolerance = float(tolerance)
         self.max_move = float(max_move)
@@ -505,6 +556,14 @@ class WillmoreFairing:
         self._x = vertices[order]
         self._fixed = self.fixed[order]
         self._free = np.flatnonzero(~self._fixed)
+        self._relax_idx = np.flatnonzero(~self._fixed & ~self.boundary[order])
+        # every edge at a non-boundary vertex is interior, i.e. a hinge edge x0–x1
+        e0, e1 = self._hinges.vertices[:, 0], self._hinges.vertices[:, 1]
+        adjacency = sp.csr_matrix((np.ones(2 * len(e0)), (np.concatenate([e0, e1]), np.concatenate([e1, e0]))),
+                                  shape=(n, n))
+        self._relax_adjacency = adjacency[self._relax_idx]
+        self._relax_inner = self._relax_adjacency[:, self._relax_idx]
+        self._relax_inv_degree = 1.0 / np.maximum(np.asarray(self._relax_adjacency.sum(axis=1)).ravel(), 1.0)
         self._edges = geo.unique_edges(self._faces)[0] if self.refactor_drift else None
         kernel = PlateHingeKernel(self._faces, self._hinges)
         energy, gradient = kernel.energy_and_gradient(self._x)
@@ -612,8 +671,8 @@ class WillmoreFairing:
     # -- one step -----------------------------------------------------------------
 
     def _vertex_normals(self, x):
-        fn = self._kernel.face_normals(x) * geo.face_areas(x, self._faces)[:, None]
-        acc = _scatter_corners(self._faces, np.repeat(fn[:, None, :], 3, axis=1), self.n_vertices)
+        """Area-weighted unit vertex normals ``(n, 3)`` (zero where undefined)."""
+        acc = self._kernel.area_weighted_vertex_normals(x)
         length = np.linalg.norm(acc, axis=1, keepdims=True)
         return np.divide(acc, length, out=np.zeros_like(acc), where=length > 0)
 
@@ -659,9 +718,90 @@ class WillmoreFairing:
             alpha *= 0.5
         return None
 
+    def _regularizer(self, x, normals, sweeps=None):
+        """The tangential regulariser's displacement ``(n, 3)`` (zero off the relaxed vertices).
+
+        ``sweeps`` (default :attr:`relax_sweeps`) Jacobi sweeps of uniform (umbrella) Laplacian
+        relaxation of the free interior vertices within their tangent planes
+        (normals ``(n, 3)`` of ``x``): each sweep moves vertex ``i`` half-way
+        to the centroid ``c_i`` of its edge neighbours along the tangential
+        part of ``c_i − x_i``. The total tangential move ``t_i`` is then
+        lowered along the normal by ``½ κ_i |t_i|²`` so the vertex stays on
+        the surface to second order, with ``κ_i = −2 n_i·(c_i − x_i) /
+        mean_j |x_j − x_i|²`` the normal curvature the umbrella vector
+        measures at ``x`` (exact on a sphere). The triangulation evens out
+        (an icosphere's lowers the hinge energy from 25.51 to 25.14) while the
+        shape does not change to second order. Scale invariant.
+        """
+        idx = self._relax_idx
+        sweeps = self.relax_sweeps if sweeps is None else int(sweeps)
+        out = np.zeros_like(x)
+        if len(idx) == 0 or sweeps == 0:
+            return out
+        n = normals[idx]
+        adjacency, inner, inv_degree = self._relax_adjacency, self._relax_inner, self._relax_inv_degree
+        xi = x[idx]
+        neighbour_sum = adjacency @ x
+        outer = neighbour_sum - inner @ xi  # the neighbours that do not move, once per call
+        umbrella = neighbour_sum * inv_degree[:, None] - xi
+        mean_sq = (adjacency @ np.einsum("ij,ij->i", x, x)) * inv_degree \
+            - np.einsum("ij,ij->i", xi, xi) - 2 * np.einsum("ij,ij->i", xi, umbrella)
+        normal_part = np.einsum("ij,ij->i", umbrella, n)
+        curvature = np.divide(-2.0 * normal_part, mean_sq, out=np.zeros_like(mean_sq), where=mean_sq > 0)
+        yi = xi.copy()
+        for sweep in range(sweeps):
+            if sweep:
+                umbrella = inner @ yi
+                umbrella += outer
+                umbrella *= inv_degree[:, None]
+                umbrella -= yi
+                normal_part = np.einsum("ij,ij->i", umbrella, n)
+            umbrella -= normal_part[:, None] * n
+            umbrella *= 0.5
+            yi += umbrella
+        move = yi - xi
+        out[idx] = move - (0.5 * curvature * np.einsum("ij,ij->i", move, move))[:, None] * n
+        return out
+
+    def _pre_relax(self):
+        """Before the first step of a smooth input: relax its layout (``initial_sweeps``), kept if that lowers ``E``."""
+        self._pre_relaxed = True
+        if self.initial_sweeps == 0 or len(self._relax_idx) == 0:
+            return
+        x = self._x
+        x = self._constrain(x + self._regularizer(x, self._vertex_normals(x), self.initial_sweeps))
+        energy, gradient = self._kernel.energy_and_gradient(x)
+        if np.isfinite(energy) and np.isfinite(gradient).all() and energy < self._energy:
+            self._x, self._energy, self._gradient = x, energy, gradient
+
+    def _regularized_step(self):
+        """Normal-projected Newton step plus the tangential regulariser, searched together."""
+        if not self._pre_relaxed:
+            self._pre_relax()
+            self._pre_relaxed = True
+        x, grad, f = self._x, self._gradient, self._free
+        normals = self._vertex_normals(x)
+        normal_step = self._direction(x, grad, normals[f])
+        tangential = self._regularizer(x, normals)[f]
+        if self.max_move:
+            longest = float(np.sqrt(np.max(np.einsum("ij,ij->i", tangential, tangential)))) if len(f) else 0.0
+            limit = self.max_move * self.mean_edge_length
+            if longest > limit:
+                tangential *= limit / longest
+        combined = normal_step + tangential
+        accepted = None
+        if float(np.sum(grad[f] * combined)) < 0:
+            accepted = self._search(x, grad, combined)
+        if accepted is None:  # the regulariser would raise the energy here: the normal step alone
+            accepted = self._search(x, grad, normal_step)
+        return accepted
+
     def step(self) -> np.ndarray:
         """Take one backward-Euler step (inexact Newton, line search, constraint); returns the positions (a copy).
 
+        With ``tangential='REGULARIZE'`` the Newton step is projected onto the
+        vertex normals and the tangential regulariser's displacement
+        (:meth:`_regularizer`) is added to it, both under one line search.
         Once :attr:`converged` is True further calls change nothing.
         """
         if self.converged:
@@ -669,14 +809,32 @@ class WillmoreFairing:
         if self._factor is None or self._needs_refactor():
             self.prepare()
         t0 = time.perf_counter()
-        x, grad, e0 = self._x, self._gradient, self._energy
-        accepted = None
-        for _ in range(2):
-            normals = self._vertex_normals(x)[self._free] if self.projecting else None
-            accepted = self._search(x, grad, self._direction(x, grad, normals))
-            if accepted is not None or self.projecting or self.tangential != "RELAX":
-                break
-            self.projecting = True  # a free step found no lower energy: try the normal part alone
+        e0 = self._energy
+        free_direction = None
+        if self.tangential == "REGULARIZE" and not self.projecting and self.steps_done == 0:
+            # A smooth input (the free step would lower E by < smooth_threshold) skips the free phase.
+            free_direction = self._direction(self._x, self._gradient, None)
+            slope = float(np.sum(self._gradient[self._free] * free_direction))
+            predicted = -0.5 * slope / abs(self._energy) if self._energy else 0.0
+            if predicted < self.smooth_threshold:
+                self.projecting = True
+                self._pre_relax()
+            self._pre_relaxed = True  # only smooth inputs are pre-relaxed (noisy tangent planes mislead it)
+        if self.tangential == "REGULARIZE" and self.projecting:
+            accepted = self._regularized_step()
+        else:
+            x, grad = self._x, self._gradient
+            accepted = None
+            for _ in range(2):
+                normals = self._vertex_normals(x)[self._free] if self.projecting else None
+                if free_direction is not None and normals is None:
+                    direction, free_direction = free_direction, None
+                else:
+                    direction = self._direction(x, grad, normals)
+                accepted = self._search(x, grad, direction)
+                if accepted is not None or self.projecting or self.tangential not in ("RELAX", "REGULARIZE"):
+                    break
+                self.projecting = True  # a free step found no lower energy: try the normal part alone
         self.step_time += time.perf_counter() - t0
         if accepted is None:
             if not self.line_search:
@@ -688,7 +846,7 @@ class WillmoreFairing:
         self._steps_since_factor += 1
         self._energy_history.append(self._energy)
         decrease = (e0 - self._energy) / abs(e0) if e0 else 0.0
-        if self.tangential == "RELAX" and not self.projecting and decrease < self.relax_tolerance:
+        if self.tangential in ("RELAX", "REGULARIZE") and not self.projecting and decrease < self.relax_tolerance:
             self.projecting = True
         if self.tolerance and decrease <= self.tolerance:
             self.converged = True
@@ -755,7 +913,7 @@ def willmore_fair(vertices, faces, steps: int = 20, step_size: float = 1.0, pres
     ``options`` are the remaining keyword arguments of :class:`WillmoreFairing`
     (``fix_boundary``, ``newton_iterations``, ``line_search``, ``tangential``,
     ``relax_tolerance``, ``tolerance``, ``max_move``, ``refactor_every``,
-    ``refactor_drift``).
+    ``refactor_drift``, ``relax_sweeps``, ``initial_sweeps``, ``free_phase``).
     """
     if int(steps) < 1:
         raise ValueError("steps must be at least 1")

@@ -181,10 +181,10 @@ def test_edit_mode_hole_filling_fairs_only_the_selection(scene):
     assert np.array_equal(faired[~cap], basis[~cap])  # the rest is fixed, exactly
     before = np.abs(np.linalg.norm(basis[cap], axis=1) - 1).max()
     after = np.abs(np.linalg.norm(faired[cap], axis=1) - 1).max()
-    # measured 0.151 → 0.0045. Blender's icosphere has a valence-5 vertex at the pole, in the middle
-    # of the cap, and the hinge energy moves valence-5 vertices by ≈ 5e-3 R even on a clean sphere
-    # (tests/solvers/test_willmore.py); a cap without one meets 0.002 (benchmarks/willmore_fairing.py).
-    assert before > 0.14 and after < 0.006
+    # measured 0.151 → 0.00068 (the bar for a filled hole: 0.002). Blender's icosphere has a
+    # valence-5 vertex at the pole, in the middle of the cap: without the tangential regulariser
+    # (tangential='RELAX') the hinge energy's layout dependence leaves 0.0042 there.
+    assert before > 0.14 and after < 0.002
 
 
 def test_edit_mode_grid_fill_workflow(scene):
@@ -197,8 +197,9 @@ def test_edit_mode_grid_fill_workflow(scene):
     assert np.array_equal(faired[~patch], basis[~patch])
     before = np.abs(np.linalg.norm(basis[patch], axis=1) - 1).max()
     after = np.abs(np.linalg.norm(faired[patch], axis=1) - 1).max()
-    # measured 0.169 → 0.011: the hinge energy is triangulation dependent and a grid patch on a
-    # UV sphere is far from the regular triangles of an icosphere (0.0016 above)
+    # measured 0.169 → 0.013 (0.011 without the tangential regulariser): the hinge energy is
+    # triangulation dependent and a grid patch on a UV sphere is far from the regular triangles of an
+    # icosphere (0.00068 above); the 0.002 is not met here
     assert before > 0.15 and after < 0.02
 
 

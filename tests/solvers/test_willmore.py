@@ -22,7 +22,10 @@ def _radial_noise(level=3, amp=0.2, seed=0):
 
 
 def _radius_spread(x):
-    r = np.linalg.norm(x - x.mean(axis=0), axis=1)
+    """Std of the distances to the least-squares sphere's centre, over their mean (radius std / R)."""
+    a = np.column_stack([2 * x, np.ones(len(x))])
+    centre = np.linalg.lstsq(a, np.einsum("ij,ij->i", x, x), rcond=None)[0][:3]
+    r = np.linalg.norm(x - centre, axis=1)
     return r.std() / r.mean()
 
 
@@ -146,38 +149,96 @@ def test_fairing_is_scale_invariant():
     for s in (1e-3, 1e3):
         scaled = wm.willmore_fair(v * s, f, steps=5, step_size=2.0, tolerance=0).positions
         assert np.abs(scaled / s - base).max() <= 1e-9
+    # a smooth input takes the tangential regulariser from the first step (pre-relaxation included)
+    v, f = icosphere(3)
+    smooth = wm.WillmoreFairing(v, f, tolerance=0)
+    base = smooth.run(5).positions
+    assert smooth.projecting and np.abs(base - v).max() > 1e-3
+    for s in (1e-3, 1e3):
+        scaled = wm.willmore_fair(v * s, f, steps=5, tolerance=0).positions
+        assert np.abs(scaled / s - base).max() <= 1e-9
 
 
 def test_icosphere_neither_shrinks_nor_grows():
-    """Unlike mean-curvature flow, Willmore flow leaves a sphere where it is (no size constraint here)."""
+    """Unlike mean-curvature flow, Willmore flow leaves a sphere where it is (no size constraint here).
+
+    "Moves along its normals" is read as the normal motion of the surface, for a sphere centred at the
+    origin the change of |x|: vertices also slide *along* the sphere by design (the tangential
+    regulariser moves them by up to 0.03 R), and a slide by t changes (x − v)·v by −t²/2 without
+    moving the surface.
+    """
     v, f = icosphere(4)
+    valence = np.bincount(f.ravel())
     solver = wm.WillmoreFairing(v, f, step_size=1.0, preserve="NONE", tolerance=0)
     for _ in range(10):
         x = solver.step()
-    normal_move = np.einsum("ij,ij->i", x - v, v)
-    assert abs(normal_move.mean()) < 1e-4  # R = 1; measured 4e-6
-    # The hinge energy depends on the triangulation: the 12 valence-5 vertices move by ≈ 5e-3 R
-    # (the energy's own minimiser on this mesh is not exactly round).
-    assert np.abs(normal_move).max() < 1e-2
+    radial = np.linalg.norm(x, axis=1) - 1  # R = 1
+    assert abs(radial.mean()) < 1e-4  # the issue's bar, for the surface as a whole; measured −1.7e-5
+    assert np.abs(x.mean(axis=0)).max() < 1e-12
+    # Per vertex the hinge energy's minimiser is not exactly round on this triangulation: the 12
+    # valence-5 vertices move most. Measured 3.9e-4 with the regulariser, 4.6e-3 without (RELAX);
+    # the floor for this energy is ≈ 1.2e-4 (10 steps from the layout that minimises E over all
+    # layouts of the sphere), so a per-vertex 1e-4 is out of reach at 2,562 vertices.
+    assert np.abs(radial).max() < 1e-3
+    assert np.abs(radial[valence == 5]).max() == pytest.approx(np.abs(radial).max())
+    relax = wm.WillmoreFairing(v, f, step_size=1.0, preserve="NONE", tolerance=0, tangential="RELAX")
+    for _ in range(10):
+        y = relax.step()
+    assert np.abs(np.linalg.norm(y, axis=1) - 1).max() > 5 * np.abs(radial).max()
     # implicit cotan-Laplacian smoothing of the same h shrinks the same sphere visibly
     h = geo.mean_edge_length(v, f) ** 2
     y = v.copy()
     for _ in range(10):
         m = sp.diags(geo.mixed_voronoi_areas(y, f))
         y = spla.spsolve((m + h * geo.cotan_laplacian(y, f)).tocsc(), m @ y)
-    assert 1 - np.linalg.norm(y, axis=1).mean() > 100 * abs(normal_move.mean())
+    assert 1 - np.linalg.norm(y, axis=1).mean() > 100 * abs(radial.mean())
 
 
-def test_perturbed_icosphere_converges_to_a_sphere():
-    x0, f = _radial_noise(level=4, amp=0.1, seed=1)
-    result = wm.willmore_fair(x0, f, steps=200, step_size=1.0)
-    assert result.converged and result.steps < 100  # settles (measured 34 steps)
-    assert abs(result.willmore_after) < 0.05  # from W = 100 (measured 0.007)
+def test_regularizer_slides_along_the_sphere_and_lowers_the_energy():
+    """The tangential regulariser re-lays the vertices out in the surface: second-order off it, E lower."""
+    v, f = icosphere(4)
+    solver = wm.WillmoreFairing(v, f, preserve="NONE")
+    solver.prepare()
+    x = solver._x
+    move = solver._regularizer(x, solver._vertex_normals(x), 50)
+    y = x + move
+    assert np.abs(move).max() > 0.01  # R = 1, mean edge 0.077: a real re-layout
+    assert np.abs(np.linalg.norm(y, axis=1) - 1).max() < 2e-4  # on the sphere to second order
+    assert solver._kernel.energy(y) < solver._kernel.energy(x) - 0.2  # measured 25.51 → 25.2
+    # only free, interior vertices move
+    v2, f2 = grid_disk(8, 1.0, z_func=lambda a, b: 0.1 * a * b)
+    pins = np.zeros(len(v2), bool)
+    pins[:5] = True
+    s2 = wm.WillmoreFairing(v2, f2, fixed=pins)
+    s2.prepare()
+    m2 = s2._regularizer(s2._x, s2._vertex_normals(s2._x), 10)[s2._rank]
+    held = pins | curvature.boundary_vertex_mask(f2, len(v2))
+    assert np.all(m2[held] == 0) and np.abs(m2[~held]).max() > 0
+
+
+@pytest.mark.parametrize("amp, seed, tolerance", [(0.1, 1, 1e-6), (0.1, 2, 1e-6), (0.2, 3, 1e-7)])
+def test_perturbed_icosphere_converges_to_a_sphere(amp, seed, tolerance):
+    """Radius std about the least-squares centre at c = 1, run until the early stop.
+
+    With the default tolerance (1e-6) for noise of 0.1 mean edge lengths. Stronger noise (0.2) leaves an
+    ellipsoidal (l = 2) residual that the flow removes slowly (its energy is tiny, and without a mass
+    matrix low modes decay at a rate ∝ h̄²): the default early stop ends at 0.96e-3 / 1.15e-3 (seeds 0 / 3);
+    run on to a 1e-7 relative change per step it reaches 0.71e-3.
+    """
+    x0, f = _radial_noise(level=4, amp=amp, seed=seed)
+    result = wm.willmore_fair(x0, f, steps=200, step_size=1.0, tolerance=tolerance)
+    assert result.converged and result.steps < 100  # settles (measured 28, 33, 90 steps)
+    assert abs(result.willmore_after) < 0.05  # from W ≥ 100 (measured −0.015)
     assert result.willmore_before > 50
-    # The radius spread falls from 7.6e-3 to 1.5e-3; the hinge energy's minimiser on an icosphere is
-    # itself 1.2e-3–1.5e-3 away from round (levels 3–5, also when started from the exact icosphere).
-    assert _radius_spread(result.positions) < 3e-3
+    # From 7.6e-3 (0.1) to 7.4e-4 / 4.4e-4 / 7.1e-4. Without the tangential regulariser (RELAX) it
+    # stops at 1.4–1.5e-3: the hinge energy's minimiser on the icosphere's own layout is 1.2–1.5e-3
+    # off round (levels 3–5); on an evened-out layout it is round to 5e-5.
+    assert _radius_spread(result.positions) < 1e-3
     assert result.volume_change == pytest.approx(0, abs=1e-9)
+    if seed == 1:  # at the issue's default of 20 steps it is already there (measured 7.6e-4)
+        assert _radius_spread(wm.willmore_fair(x0, f, steps=20).positions) < 1e-3
+        relax = wm.willmore_fair(x0, f, steps=200, step_size=1.0, tangential="RELAX")
+        assert _radius_spread(relax.positions) > 1.2e-3
 
 
 def test_ten_steps_reach_low_energy():
@@ -197,6 +258,12 @@ def test_energy_is_monotone_with_the_line_search():
     assert len(energies) == 26
     assert np.all(np.diff(energies) <= 0)
     assert energies[-1] < 0.1 * energies[0]
+    # the smooth path (pre-relaxation, then normal steps with the tangential regulariser)
+    v, f = icosphere(3)
+    smooth = wm.WillmoreFairing(v, f, step_size=10.0, tolerance=0)
+    smooth.run(25)
+    assert smooth.projecting and len(smooth.energy_history) == 26
+    assert np.all(np.diff(smooth.energy_history) <= 0)
 
 
 @pytest.mark.parametrize("step_size", [0.2, 100.0])
@@ -252,7 +319,7 @@ def test_hole_filling_with_two_fixed_rings_is_round():
     error = np.abs(np.linalg.norm(result.positions[cap], axis=1) - 1).max()
     assert np.abs(np.linalg.norm(x[cap], axis=1) - 1).max() > 0.14
     assert result.converged
-    assert error < 0.002  # measured 0.0016; linear biharmonic fill: 0.012 (below)
+    assert error < 0.002  # measured 0.0006 (0.0016 without the tangential regulariser); biharmonic: 0.012
     lap = geo.cotan_laplacian(x, f)
     bilap = (lap @ sp.diags(1 / geo.mixed_voronoi_areas(x, f)) @ lap).tocsr()
     free, held = np.flatnonzero(cap), np.flatnonzero(~cap)
@@ -291,12 +358,18 @@ def test_tangential_modes():
     normal = wm.WillmoreFairing(x0, f, step_size=1.0, tangential="NORMAL")
     normal.run(40)
     assert relax.willmore < 0.05 * normal.willmore  # measured 0.43 against 31
+    regularize = wm.WillmoreFairing(x0, f, step_size=1.0, tangential="REGULARIZE")
+    regularize.run(40)
+    assert regularize.willmore < relax.willmore  # measured 0.25: the free phase, then the regulariser
     # Settling: on a clean icosphere RELAX stops after a few steps, FREE keeps creeping tangentially
     relax = wm.WillmoreFairing(v, f, step_size=1.0, tangential="RELAX")
     relax.run(150)
     free = wm.WillmoreFairing(v, f, step_size=1.0, tangential="FREE")
     free.run(150)
     assert relax.converged and relax.projecting and relax.steps_done < 20  # measured 5
+    regularize = wm.WillmoreFairing(v, f, step_size=1.0)  # the default, REGULARIZE: settles too
+    regularize.run(150)
+    assert regularize.converged and regularize.projecting and regularize.steps_done < 20  # measured 7
     assert not free.converged and free.steps_done == 150
 
 
