@@ -269,22 +269,76 @@ def ensure_dye_group():
     return ng
 
 
+MATERIAL_PROP = "ddg_smoke_material"  # marker: a material the bake built
+SETTINGS_PROP = "ddg_smoke_settings"  # the panel values the last bake wrote into it
+
+
 def _new_material(name):
-    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    mat = bpy.data.materials.get(name)
+    if mat is None or not mat.get(MATERIAL_PROP):  # never rebuild a user's material that has our name
+        mat = bpy.data.materials.new(name)
     if bpy.app.version < (5, 0, 0):
         mat.use_nodes = True  # always on (and deprecated) from 5.0
     mat.node_tree.nodes.clear()
     return mat
 
 
+def _reusable(mat):
+    """The material of an earlier bake to reuse: any material the user put there, ours while it has its nodes
+    (``None``: build one)."""
+    if mat is None:
+        return None
+    if mat.get(MATERIAL_PROP) and (getattr(mat, "node_tree", None) is None or not len(mat.node_tree.nodes)):
+        return None
+    return mat
+
+
+def _update_changed_settings(mat, settings, apply):
+    """Re-bake: write only the panel values that changed since the last bake (``apply(key, value)``), so that
+    edits made to the material itself survive; remember what was written."""
+    old = mat.get(SETTINGS_PROP)
+    old = dict(old.to_dict() if hasattr(old, "to_dict") else (old or {}))
+    for key, value in settings.items():
+        prev = old.get(key)
+        same = prev is not None and np.allclose(np.asarray(prev, float), np.asarray(value, float))
+        if not same:
+            apply(key, value)
+    mat[SETTINGS_PROP] = {k: (list(v) if isinstance(v, (tuple, list, np.ndarray)) else float(v)) for k, v in settings.items()}
+
+
 def ensure_smoke_material(name, *, color=(0.8, 0.8, 0.8), density_scale=5.0, emission_strength=4.0,
-                          anisotropy=0.3):
-    """Principled Volume material reading grids ``density`` and ``heat`` (created or rebuilt in place).
+                          anisotropy=0.3, existing=None):
+    """Principled Volume material reading grids ``density`` and ``heat``.
 
     ``density_scale``: extinction per unit density (1/m); ``emission_strength``:
     emission of fully hot smoke (W/m³-like, Cycles units); colour ramp over heat
-    0 → 1 from dark red to pale yellow.
+    0 → 1 from dark red to pale yellow. ``existing``: the material of an earlier
+    bake — it is reused, not rebuilt: a user's edits to it survive a re-bake; of
+    the settings above only those changed since the last bake are written into it
+    (into the nodes that still exist). A material the add-on did not build is used
+    as it is.
     """
+    settings = {"color": tuple(color), "density_scale": density_scale, "emission_strength": emission_strength,
+                "anisotropy": anisotropy}
+    mat = _reusable(existing)
+    if mat is not None:
+        if mat.get(MATERIAL_PROP):
+            nodes = mat.node_tree.nodes
+
+            def apply(key, value):
+                vol = next((n for n in nodes if n.bl_idname == "ShaderNodeVolumePrincipled"), None)
+                label = {"density_scale": "Density Scale", "emission_strength": "Emission Strength"}.get(key)
+                if label is not None:
+                    node = next((n for n in nodes if n.label == label and n.bl_idname == "ShaderNodeMath"), None)
+                    if node is not None:
+                        node.inputs[1].default_value = value
+                elif vol is not None and key == "color":
+                    vol.inputs["Color"].default_value = (*value, 1.0)
+                elif vol is not None and key == "anisotropy":
+                    vol.inputs["Anisotropy"].default_value = value
+
+            _update_changed_settings(mat, settings, apply)
+        return mat
     mat = _new_material(name)
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     out = nodes.new("ShaderNodeOutputMaterial")
@@ -323,12 +377,18 @@ def ensure_smoke_material(name, *, color=(0.8, 0.8, 0.8), density_scale=5.0, emi
     glow.inputs[1].default_value = emission_strength
     links.new(glow.outputs[0], vol.inputs["Emission Strength"])
     links.new(vol.outputs["Volume"], out.inputs["Volume"])
-    mat["ddg_smoke_material"] = True
+    mat[MATERIAL_PROP] = True
+    mat[SETTINGS_PROP] = {k: (list(v) if isinstance(v, tuple) else float(v)) for k, v in settings.items()}
     return mat
 
 
-def ensure_dye_material(name, *, emission=0.15, roughness=0.6):
-    """Principled BSDF whose base colour (and a faint emission) is the colour attribute ``ddg_dye``."""
+def ensure_dye_material(name, *, emission=0.15, roughness=0.6, existing=None):
+    """Principled BSDF whose base colour (and a faint emission) is the colour attribute ``ddg_dye``.
+
+    ``existing``: the material of an earlier bake, reused as it is (a user's edits survive a re-bake)."""
+    mat = _reusable(existing)
+    if mat is not None:
+        return mat
     mat = _new_material(name)
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     out = nodes.new("ShaderNodeOutputMaterial")
@@ -345,7 +405,7 @@ def ensure_dye_material(name, *, emission=0.15, roughness=0.6):
     if "Emission Strength" in bsdf.inputs:
         bsdf.inputs["Emission Strength"].default_value = emission
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    mat["ddg_smoke_material"] = True
+    mat[MATERIAL_PROP] = True
     return mat
 
 
@@ -529,10 +589,13 @@ class SmokeVolumeWriter:
             return []
         out = self.obj
         out.data.update()
-        mat = ensure_smoke_material(self.domain_name + OUTPUT_SUFFIX, **self.material)
         mod = out.modifiers.get("DDG Smoke")
         if mod is None or mod.type != "NODES":
             mod = out.modifiers.new("DDG Smoke", "NODES")
+        previous = modifier_inputs(mod).get("Material") if mod.node_group is not None else None
+        if not isinstance(previous, bpy.types.Material):
+            previous = out.data.materials[0] if len(out.data.materials) else None
+        mat = ensure_smoke_material(self.domain_name + OUTPUT_SUFFIX, existing=previous, **self.material)
         mod.node_group = ensure_volume_group()
         lay = self.layout
         _set_inputs(mod, {"Frame Start": frames[0], "Frame End": frames[-1], "Min": lay["min"], "Max": lay["max"],
@@ -617,14 +680,16 @@ class SurfaceDyeWriter:
             return []
         out = self.obj
         out.data.update()
-        mat = ensure_dye_material(self.domain_name + OUTPUT_SUFFIX)
+        previous = out.data.materials[0] if len(out.data.materials) else None
+        mat = ensure_dye_material(self.domain_name + OUTPUT_SUFFIX, existing=previous)
         mod = out.modifiers.get("DDG Surface Dye")
         if mod is None or mod.type != "NODES":
             mod = out.modifiers.new("DDG Surface Dye", "NODES")
         mod.node_group = ensure_dye_group()
         _set_inputs(mod, {"Frame Start": frames[0], "Frame End": frames[-1]})
-        out.data.materials.clear()
-        out.data.materials.append(mat)
+        if previous is not mat:
+            out.data.materials.clear()
+            out.data.materials.append(mat)
         out["ddg_smoke_frames"] = [frames[0], frames[-1]]
         out.update_tag()
         return frames
@@ -637,7 +702,7 @@ def remove_smoke_output(domain) -> int:
         return 0
     _restore_domain_look(out, domain)
     mesh = out.data
-    mats = [m for m in mesh.materials if m is not None and m.get("ddg_smoke_material")]
+    mats = [m for m in mesh.materials if m is not None and m.get(MATERIAL_PROP)]
     groups = [m.node_group for m in out.modifiers if m.type == "NODES" and m.node_group is not None]
     bpy.data.objects.remove(out)
     removed = 1

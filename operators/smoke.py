@@ -81,6 +81,20 @@ class DDG_PG_smoke(bpy.types.PropertyGroup):
                                    description="Surface flow: multiplies the initial vorticity (1/s)")
     dye_attribute: StringProperty(name="Dye", default="",
                                   description="Surface flow: colour attribute with the initial dye (empty: the active colour attribute, else stripes)")
+    inflow_speed: FloatProperty(name="Inflow Speed", default=0.0, min=0.0, soft_max=20.0, unit="VELOCITY",
+                                description="Surface flow with open ends (ch. 9 §4.5, Fig. 7): fluid enters at this normal speed (m/s) "
+                                            "through the boundary edges of the Inflow vertex group and leaves through those of the "
+                                            "Outflow group; 0: closed walls. The inlet keeps feeding its initial dye")
+    inflow_group: StringProperty(name="Inflow", default="ddg_inflow",
+                                 description="Surface flow: vertex group of the inlet's boundary vertices (weight > 0.5)")
+    outflow_group: StringProperty(name="Outflow", default="ddg_outflow",
+                                  description="Surface flow: vertex group of the outlet's boundary vertices (weight > 0.5)")
+    sharp_dye: BoolProperty(name="Sharp Dye", default=False,
+                            description="Surface flow: advect the dye with a MacCormack correction (clamped, no new extremes): "
+                                        "less smearing, about twice the dye cost")
+    no_slip_obstacles: BoolProperty(name="Sticky Obstacles", default=False,
+                                    description="Surface flow: holes in the surface are no-slip walls when the viscosity is above 0 "
+                                                "(vortices shed from them: a von Kármán street); off: every wall slips")
     # look of the result
     smoke_color: FloatVectorProperty(name="Smoke Color", subtype="COLOR", size=3, min=0.0, max=1.0,
                                      default=(0.8, 0.8, 0.8), description="Scattering colour of the smoke")
@@ -295,13 +309,19 @@ class OBJECT_OT_ddg_smoke_bake(BakeOperatorMixin, bpy.types.Operator):
         mesh = bridge.read_mesh(domain, space="WORLD")
         if mesh.n_vertices == 0 or len(mesh.triangles) == 0:
             raise BakeError(f"{domain.name}: the surface has no faces")
-        vorticity = _surface_vorticity(domain, s)
+        inflow = _surface_inflow(domain, s)
+        if inflow and not _has_vorticity_source(domain, s):
+            vorticity = np.zeros(mesh.n_vertices)  # a channel flow may start irrotational
+        else:
+            vorticity = _surface_vorticity(domain, s)
         dye = _surface_dye(domain, mesh)
         flow = getattr(fluid, "SurfaceFlowSimulation", None)
         if flow is None:  # not re-exported by the package (yet)
             from ..solvers.fluid.surface import SurfaceFlowSimulation as flow
         sim = flow(mesh.positions, mesh.triangles, viscosity=s.viscosity, frame_dt=frame_dt,
-                                          substeps=s.substeps, initial_vorticity=vorticity, dye=dye)
+                                          substeps=s.substeps, initial_vorticity=vorticity, dye=dye,
+                                          boundary="NO_SLIP_HOLES" if s.no_slip_obstacles else "FREE_SLIP",
+                                          dye_advection="maccormack" if s.sharp_dye else "linear", **inflow)
         writer = smoke_output.SurfaceDyeWriter(domain, mesh.positions, (mesh.polygon_sizes, mesh.loop_vertices))
         self.extra_reports.append(("INFO", f"{domain.name}: surface flow on {len(mesh.triangles)} triangles"))
         return BakeJob(f"Surface Flow {domain.name}", frames, dye.copy(), sim.iter_frames(len(frames) - 1), writer)
@@ -313,6 +333,27 @@ def _name_emitter(warning, emitters):
     if m and int(m.group(1)) < len(emitters):
         return f"emitter {emitters[int(m.group(1))].name!r}" + warning[m.end():]
     return warning
+
+
+def _has_vorticity_source(domain, s):
+    name = s.vorticity_source.strip()
+    return bool(name) and (domain.data.attributes.get(name) is not None or domain.vertex_groups.get(name) is not None)
+
+
+def _surface_inflow(domain, s):
+    """Keyword arguments of an open-ended surface flow (inlet/outlet vertex groups and speed); ``{}`` when closed."""
+    if s.inflow_speed <= 0:
+        return {}
+    masks = []
+    for label, name in (("Inflow", s.inflow_group.strip()), ("Outflow", s.outflow_group.strip())):
+        if not name or domain.vertex_groups.get(name) is None:
+            raise BakeError(f"{domain.name}: Inflow Speed is set but the {label} vertex group {name!r} does not exist "
+                            "(assign the boundary vertices of the inlet and of the outlet)")
+        masks.append(bridge.vertex_group_weights(domain, name) > 0.5)
+    # wall shear layers push |∇u| up without rotating cores: RK4 sub-steps of up to 1 rad (measured at Re 200:
+    # the same Strouhal number, 0.235, and probe rms, 0.41, as with 0.25 rad, in 2/3 of the time)
+    return {"inflow_vertices": masks[0], "outflow_vertices": masks[1], "inflow_speed": float(s.inflow_speed),
+            "max_rotation": 1.0}
 
 
 def _surface_vorticity(domain, s):
@@ -412,6 +453,12 @@ class DDG_PT_smoke(_SmokePanel, bpy.types.Panel):
             col.prop(s, "vorticity_source")
             col.prop(s, "vorticity_scale")
             col.prop(s, "dye_attribute")
+            col.prop(s, "inflow_speed")
+            if s.inflow_speed > 0:
+                col.prop(s, "inflow_group")
+                col.prop(s, "outflow_group")
+            col.prop(s, "no_slip_obstacles")
+            col.prop(s, "sharp_dye")
         col.prop(s, "substeps")
         col.label(text=f"Frames {context.scene.frame_start}–{context.scene.frame_end} (scene range)")
         if s.domain_type == "VOLUME":

@@ -81,7 +81,12 @@ def studio(scene, camera_location, target=(0, 0, 0), lens=50, samples=48, resolu
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
     scene.cycles.samples = samples
-    scene.cycles.use_denoising = False
+    # OpenImageDenoise ships in the bpy module too: clean volumes and glass at demo sample counts
+    scene.cycles.use_denoising = True
+    try:
+        scene.cycles.denoiser = "OPENIMAGEDENOISE"
+    except TypeError:  # a build without OIDN: Cycles keeps its default denoiser
+        pass
     scene.render.resolution_x = resolution
     scene.render.resolution_y = int(resolution * 9 / 16)
     scene.render.film_transparent = False

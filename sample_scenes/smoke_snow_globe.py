@@ -2,11 +2,11 @@
 
 A glass sphere (the container, ~12K tets) on a wooden base holds a little
 fir tree — a closed mesh in the domain's *Obstacles* collection, so it is a
-hole in the tet mesh and the flow goes round it. Four small emitters near
+hole in the tet mesh and the flow goes round it. Two small emitters near
 the top push heavy, cold "snow" smoke (α = 0.6, no heat lift) sideways
 around the vertical axis for the first second, then stop: the swirl keeps
-turning (circulation is preserved) while the snow sinks and wraps round the
-tree.
+turning (circulation is preserved) while the two snow arms sink and wind
+round the tree. Rendered at frame 20, before the snow fills the globe.
 """
 
 import math
@@ -21,7 +21,8 @@ import _common  # noqa: E402
 import _smoke  # noqa: E402
 
 FRAMES = 36
-RENDER_FRAME = 32
+RENDER_FRAME = 20  # the two snow arms still wind round the axis (later they fill the globe)
+N_EMITTERS = 2  # two arms read as a swirl; four symmetric ones smear into a ring
 CENTRE = (0.0, 0.0, 0.75)
 RADIUS = 0.6
 
@@ -35,7 +36,7 @@ def main():
     globe = bpy.context.object
     globe.name = "Globe"
     globe.data.shade_smooth()
-    globe.data.materials.append(_smoke.glass_material("Globe Glass", tint=(0.95, 0.97, 1.0), ior=1.1))
+    globe.data.materials.append(_smoke.glass_material("Globe Glass", tint=(0.95, 0.97, 1.0), ior=1.02))
     # the tree: a stack of two cones on a trunk, joined into one closed mesh
     parts = []
     for depth, r, z in ((0.28, 0.16, 0.42), (0.22, 0.12, 0.58)):
@@ -62,11 +63,11 @@ def main():
     s.buoyancy_temperature = 0.0
     s.hide_domain = False
     s.smoke_color = (0.95, 0.97, 1.0)
-    s.density_scale = 15.0
+    s.density_scale = 20.0
     s.emission_strength = 0.0
-    for i in range(4):
-        a = i * math.pi / 2
-        loc = (0.28 * math.cos(a), 0.28 * math.sin(a), 0.98)
+    for i in range(N_EMITTERS):
+        a = i * 2 * math.pi / N_EMITTERS
+        loc = (0.3 * math.cos(a), 0.3 * math.sin(a), 0.95)
         bpy.ops.mesh.primitive_ico_sphere_add(radius=0.12, subdivisions=2, location=loc)
         em = bpy.context.object
         em.name = f"Snow {i}"
@@ -82,7 +83,9 @@ def main():
         e.keyframe_insert("rate", frame=25)
         e.keyframe_insert("velocity", frame=25)
     _smoke.bake(globe)
-    _common.ground(scene, z=0.0)
+    ground = _common.ground(scene, z=0.0)
+    # a near-black floor: seen through the globe it is the backdrop of the white snow
+    ground.active_material.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.02, 0.02, 0.025, 1)
     _common.studio(scene, camera_location=(0.0, -2.9, 1.1), target=(0, 0, 0.7), lens=50,
                    samples=args.samples, resolution=args.resolution)
     _smoke.volume_render_settings(scene)

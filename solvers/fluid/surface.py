@@ -60,6 +60,20 @@ vorticity of their truncated (half) dual cell, whose loop runs along the wall
 with the wall points, so the wall circulation — the total circulation
 ``Σ Ω`` — is carried by the same loop update (the §4.5 bookkeeping).
 
+Inflow / outflow (ch. 9 §4.5, Fig. 7): :meth:`SurfaceFluid.set_boundary_flux`
+precomputes the harmonic stream function ``ψ_h`` carrying prescribed normal
+fluxes through boundary edges (cumulative flux along each boundary loop,
+``Lψ_h = 0`` inside, zero circulation around holes); the solver runs with zero
+boundary fluxes and re-adds ``ψ_h`` after every Poisson solve. Points of open
+edges are not held on the wall: outlet cells take the circulation of the fluid
+arriving from upstream (vorticity leaves with it), inlet cells are reset to zero
+vorticity (fresh irrotational fluid). Viscous flow past obstacles uses
+``boundary='NO_SLIP_HOLES'``: the obstacle's cells get the vortex sheet that
+cancels the slip each step and the viscous solve diffuses it into the flow —
+the source of the von Kármán street (``sample_scenes/smoke_karman.py``).
+:func:`channel_mesh` builds the channel; :func:`strouhal_number` measures the
+shedding frequency from a probe signal.
+
 Flat tori: :meth:`solvers.dec.SimplicialComplex.from_periodic` (intrinsic edge
 lengths); points are backtracked in unwrapped coordinates and wrapped for
 point location. Curved surfaces (Fig. 11): backtracking moves in 3D along
@@ -89,7 +103,8 @@ from .advection import (
     vertex_velocity_matrix,
 )
 
-__all__ = ["SurfaceFluid", "SurfaceFlowSimulation", "annulus_mesh", "disc_mesh", "planar_delaunay"]
+__all__ = ["SurfaceFluid", "SurfaceFlowSimulation", "annulus_mesh", "channel_mesh", "disc_mesh", "planar_delaunay",
+           "strouhal_number"]
 
 
 # ----------------------------------------------------------------------------
@@ -165,6 +180,81 @@ def disc_mesh(radius: float = 2.0, spacing: float = 0.05, center=(0.0, 0.0), jit
     return v, f
 
 
+def channel_mesh(length: float = 2.0, width: float = 0.5, spacing: float = 0.02, obstacle_center=None,
+                 obstacle_radius: float = 0.0):
+    """Delaunay mesh of the channel ``[0, length] × [−width/2, width/2]``, optionally with a round hole (a disk obstacle).
+
+    Hexagonal lattice rows (the row spacing stretched so that the walls
+    ``y = ±width/2`` are lattice rows: equilateral-like triangles along them),
+    both ends closed by points on ``x = 0`` and ``x = length``; with an
+    obstacle, lattice points closer than ``0.55 spacing`` to its circle are
+    dropped and a ring of ``ceil(2π r / spacing)`` points is added, triangles
+    inside it removed. Returns ``(vertices (n, 3), faces (m, 3))``
+    counter-clockwise. Inlet: the vertices with ``x = 0``; outlet: ``x = length``.
+    """
+    h = float(spacing)
+    L, W = float(length), float(width)
+    if not (h > 0 and L > 2 * h and W > 2 * h):
+        raise ValueError("the channel must be longer and wider than two spacings")
+    rows = max(2, int(round(W / (h * np.sqrt(3.0) / 2.0))))
+    dy = W / rows
+    pts = []
+    nx = max(2, int(round(L / h)))
+    hx = L / nx
+    for j in range(rows + 1):
+        y = -0.5 * W + j * dy
+        if j % 2 == 0:
+            x = np.arange(nx + 1) * hx
+        else:
+            x = np.r_[0.0, (np.arange(nx) + 0.5) * hx, L]
+        pts.append(np.stack([x, np.full(len(x), y)], axis=1))
+    p = np.vstack(pts)
+    if obstacle_center is not None and obstacle_radius > 0:
+        c = np.asarray(obstacle_center, dtype=float)[:2]
+        r = float(obstacle_radius)
+        if np.any(np.abs(c - [0.5 * L, 0.0]) + r >= [0.5 * L - h, 0.5 * W - h]):
+            raise ValueError("the obstacle must lie inside the channel, at least one spacing from its walls")
+        p = p[np.linalg.norm(p - c, axis=1) > r + 0.55 * h]
+        m = int(np.ceil(2 * np.pi * r / h))
+        th = np.arange(m) * 2 * np.pi / m
+        p = np.vstack([p, c + r * np.stack([np.cos(th), np.sin(th)], axis=1)])
+    v, f = planar_delaunay(p)
+    if obstacle_center is not None and obstacle_radius > 0:
+        cen = v[f].mean(axis=1)[:, :2]
+        f = f[np.linalg.norm(cen - c, axis=1) > r]
+        used = np.unique(f)
+        remap = np.full(len(v), -1)
+        remap[used] = np.arange(len(used))
+        v, f = v[used], remap[f]
+    return v, f
+
+
+def strouhal_number(signal, dt: float, diameter: float, speed: float) -> dict:
+    """Shedding frequency of a probe signal ``(n,)`` sampled every ``dt`` s: ``St = f D / U``.
+
+    The mean is removed and the dominant frequency is the peak of the
+    periodogram (Hann window, zero-padded ×8), refined by a parabola through
+    the peak's neighbours. Returns ``{"frequency": f (Hz), "strouhal": St,
+    "amplitude": rms of the signal}``; ``St`` is 0 when the signal is flat.
+    """
+    x = np.asarray(signal, dtype=float).reshape(-1)
+    x = x - x.mean()
+    rms = float(np.sqrt(np.mean(x**2))) if len(x) else 0.0
+    if len(x) < 8 or rms == 0.0:
+        return {"frequency": 0.0, "strouhal": 0.0, "amplitude": rms}
+    n = 8 * len(x)
+    spec = np.abs(np.fft.rfft(x * np.hanning(len(x)), n=n)) ** 2
+    freq = np.fft.rfftfreq(n, d=float(dt))
+    k = int(np.argmax(spec[1:])) + 1
+    if 1 <= k < len(spec) - 1:
+        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+        shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
+    else:
+        shift = 0.0
+    f = float((k + shift) * (freq[1] - freq[0]))
+    return {"frequency": f, "strouhal": f * float(diameter) / float(speed), "amplitude": rms}
+
+
 # ----------------------------------------------------------------------------
 # the solver
 # ----------------------------------------------------------------------------
@@ -181,8 +271,12 @@ class SurfaceFluid:
     viscosity : kinematic viscosity ν (m²/s), ≥ 0.
     periodic : ``None`` or ``(offsets (m, 3, 2), period (2,))`` — a flat torus
         built with :meth:`SimplicialComplex.from_periodic` (intrinsic lengths).
-    boundary : ``'FREE_SLIP'`` (the only wall condition; ignored on closed
-        surfaces).
+    boundary : ``'FREE_SLIP'`` (default: every wall slips), ``'NO_SLIP'``
+        (every wall sticks) or ``'NO_SLIP_HOLES'`` (obstacles stick, the outer
+        wall slips; the set-up of Fig. 7). No-slip acts in viscous flow only
+        (§4.5: zero wall velocity, so a wall cell's circulation is that of its
+        interior dual edges — :meth:`_no_slip_vorticity`); ignored on closed
+        surfaces.
     update : ``'corrected'`` (default) or ``'fig6'`` (module docstring, step 3).
     interpolation : ``'gradient'`` (default) or ``'linear'`` (step 1).
     rk_order : 2, 3 or 4 (default) — backtracking integrator (RK4: a rotating core needs it).
@@ -205,8 +299,9 @@ class SurfaceFluid:
     def __init__(self, vertices, faces, *, viscosity: float = 0.0, periodic=None, boundary: str = "FREE_SLIP",
                  update: str = "corrected", rk_order: int = 4, max_rotation: float = 0.25,
                  interpolation: str = "gradient"):
-        if boundary != "FREE_SLIP":
-            raise ValueError("boundary must be 'FREE_SLIP' (free-slip walls)")
+        if boundary not in ("FREE_SLIP", "NO_SLIP", "NO_SLIP_HOLES"):
+            raise ValueError("boundary must be 'FREE_SLIP', 'NO_SLIP' or 'NO_SLIP_HOLES'")
+        self.boundary = boundary
         if update not in ("corrected", "fig6"):
             raise ValueError("update must be 'corrected' or 'fig6'")
         if not np.isfinite(viscosity) or viscosity < 0:
@@ -263,6 +358,14 @@ class SurfaceFluid:
         self._vertex_gradient = np.zeros((nv, 3, 3)) if interpolation == "gradient" else None
         self.time = 0.0
         self._visc_cache = {}
+        # inflow / outflow (§4.5): none until set_boundary_flux
+        self.inflow_stream_function = np.zeros(nv)
+        self.boundary_flux = np.zeros(len(self.boundary_edges))
+        self.open_edges = np.zeros(len(self.boundary_edges), dtype=bool)
+        self.inflow_vertices = np.zeros(0, dtype=np.int64)
+        self.outflow_vertices = np.zeros(0, dtype=np.int64)
+        self._free_wall_points = np.zeros(self.n_wall_points, dtype=bool)
+        self._set_no_slip()
 
     # ------------------------------------------------------------ setup
     def _build_geometry(self):
@@ -367,6 +470,7 @@ class SurfaceFluid:
             p = np.where(plus, edges[bedges, 0], edges[bedges, 1])
             q = np.where(plus, edges[bedges, 1], edges[bedges, 0])
             self._wall_seg = slice(s0, s0 + 2 * nbe)
+            self._wall_pq = (p, q)  # directed boundary edges (domain on the left), in boundary_edges order
             self._build_wall_loops(p, q, m, vert_id)
             pm = points[m] - self.positions[p]
             mq = self.positions[q] - points[m]
@@ -386,6 +490,7 @@ class SurfaceFluid:
         self.loop_matrix = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                                          shape=(nv, s0))
         self.boundary_edges = bedges
+        self._boundary_vertex_point = vert_id  # vertex -> dual point index (−1 off the boundary)
         self.n_wall_points = nbe + nbv
         self._wall_start = nf
         if nbe:
@@ -486,6 +591,9 @@ class SurfaceFluid:
             rhs = self._hole_S @ self.vorticity - self.wall_circulation - self._hole_SL @ psi
             c = np.linalg.solve(self._hole_M, rhs)
             psi = psi + self._hole_H @ c
+        # §4.5: the precomputed harmonic inflow/outflow part is re-added after every solve (it has no
+        # vorticity in any interior cell and no circulation around any hole, so the constraints above hold)
+        psi = psi + self.inflow_stream_function
         self.stream_function = psi
         self._update_velocity()
 
@@ -510,6 +618,186 @@ class SurfaceFluid:
         # interior dual-edge part (Lψ) and the wall part, whose sum over the loop is W_k = −Γ_k
         self.wall_circulation = -values
         self._solve_stream()
+
+    # ------------------------------------------------------------ inflow / outflow (§4.5)
+    def _set_no_slip(self):
+        """Vertices of no-slip wall edges (``boundary='NO_SLIP'``: every wall; ``'NO_SLIP_HOLES'``: the holes)."""
+        nbe = len(self.boundary_edges)
+        if self.boundary == "FREE_SLIP" or self.closed or nbe == 0:
+            self.no_slip_vertices = np.zeros(0, dtype=np.int64)
+            self._no_slip_loops = np.zeros(0, dtype=np.int64)
+            return
+        e = self.complex.edges[self.boundary_edges]
+        wall = ~self.open_edges
+        if self.boundary == "NO_SLIP_HOLES":
+            on_hole = np.zeros(self.complex.n_vertices, dtype=bool)
+            for verts in self.hole_vertex_sets:
+                on_hole[verts] = True
+            wall &= on_hole[e[:, 0]] & on_hole[e[:, 1]]
+            self._no_slip_loops = np.arange(len(self.hole_vertex_sets))
+        else:
+            self._no_slip_loops = np.arange(len(self.hole_vertex_sets))
+        self.no_slip_vertices = np.unique(e[wall])
+
+    def _no_slip_vorticity(self, omega):
+        """No-slip walls (viscous flow, §4.5): the wall velocity is zero, so a wall cell's circulation is that of
+        its interior dual edges alone, ``Ω_b = (Lψ)_b`` — the vortex sheet that cancels the slip of the current
+        field, which the viscous step then diffuses into the flow. The no-slip holes' wall circulation moves into
+        their cells (``W_k → 0``), so the circulation around every hole's ring of cells is unchanged."""
+        self.vorticity = omega
+        self._solve_stream()
+        out = omega.copy()
+        ns = self.no_slip_vertices
+        out[ns] = (self.laplacian @ self.stream_function)[ns]
+        if len(self._no_slip_loops):
+            self.wall_circulation = self.wall_circulation.copy()
+            self.wall_circulation[self._no_slip_loops] = 0.0
+        return out
+
+    def boundary_edge_fluxes(self, velocity, n_gauss: int = 4) -> np.ndarray:
+        """Outward fluxes ``(nbe,)`` (m²/s) of a velocity function ``velocity((p, 3)) -> (p, 3)`` through the
+        boundary edges (order of :attr:`boundary_edges`), Gauss–Legendre per edge — a helper for
+        :meth:`set_boundary_flux`. The outward normal of the directed edge ``p → q`` (domain on its left) is
+        ``(q − p) × n`` (in the plane: ``(dy, −dx)``)."""
+        from .advection import gauss_legendre_segments
+
+        if len(self.boundary_edges) == 0:
+            return np.zeros(0)
+        p, q = self._wall_pq
+        a, b = self.positions[p], self.positions[q]
+        pts, w = gauss_legendre_segments(a, b, n_gauss)
+        u = np.asarray(velocity(pts.reshape(-1, 3)), dtype=float).reshape(len(a), n_gauss, 3)
+        t = b - a
+        if self.mode == "surface":
+            nrm = self._boundary_face_normals()
+        else:
+            nrm = np.broadcast_to([0.0, 0.0, 1.0], t.shape)
+        out = np.cross(t, nrm)  # length |t|: flux = ∫ u·n̂ ds = Σ w u·(t × n)
+        return np.einsum("snk,n,sk->s", u, w, out)
+
+    def _boundary_face_normals(self):
+        cx = self.complex
+        fn = np.cross(self.corners[:, 1] - self.corners[:, 0], self.corners[:, 2] - self.corners[:, 0])
+        fn *= cx.orientation[:, None]
+        fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+        e2f = sp.csr_matrix(np.abs(cx.d(1)).T)  # (E, F)
+        face = np.asarray(e2f[self.boundary_edges].argmax(axis=1)).ravel()
+        return fn[face]
+
+    def uniform_inflow_fluxes(self, inlet_vertices, outlet_vertices, speed: float) -> np.ndarray:
+        """Outward boundary fluxes ``(nbe,)`` of a normal inflow of ``speed`` (m/s) through the boundary edges whose
+        two vertices are in ``inlet_vertices``, leaving through those with both vertices in ``outlet_vertices``
+        with a uniform normal speed (total out = total in). ``ValueError`` when either set holds no boundary edge."""
+        nv = self.complex.n_vertices
+        e = self.complex.edges[self.boundary_edges]
+        masks = []
+        for name, verts in (("inlet", inlet_vertices), ("outlet", outlet_vertices)):
+            sel = np.zeros(nv, dtype=bool)
+            idx = np.asarray(verts)
+            if idx.dtype == bool:
+                if idx.shape != (nv,):
+                    raise ValueError(f"{name} mask must have one entry per vertex")
+                sel = idx.copy()
+            elif idx.size:
+                idx = idx.astype(np.int64)
+                if idx.min() < 0 or idx.max() >= nv:
+                    raise ValueError(f"{name} vertex index out of range")
+                sel[idx] = True
+            m = sel[e[:, 0]] & sel[e[:, 1]]
+            if not m.any():
+                raise ValueError(f"the {name} holds no boundary edge (select at least two neighbouring boundary vertices)")
+            masks.append(m)
+        inlet, outlet = masks
+        if np.any(inlet & outlet):
+            raise ValueError("an edge is both inlet and outlet")
+        length = self.complex.edge_lengths[self.boundary_edges] if self.mode == "periodic" else \
+            np.linalg.norm(self.positions[e[:, 1]] - self.positions[e[:, 0]], axis=1)
+        flux = np.zeros(len(e))
+        flux[inlet] = -float(speed) * length[inlet]
+        flux[outlet] = float(speed) * length[inlet].sum() * length[outlet] / length[outlet].sum()
+        return flux
+
+    def set_boundary_flux(self, outward_flux, open_edges=None) -> np.ndarray:
+        """Prescribe inflow/outflow (ch. 9 §4.5): outward fluxes ``(nbe,)`` (m²/s) through the boundary edges.
+
+        ``outward_flux`` is in the order of :attr:`boundary_edges` (see
+        :meth:`boundary_edge_fluxes`, :meth:`uniform_inflow_fluxes`);
+        walls have 0. The fluxes of every boundary loop must sum to zero
+        (``ValueError`` otherwise: an incompressible fluid, and a single-valued
+        stream function). Computed once: the harmonic stream function ``ψ_h``
+        whose boundary values are the cumulative flux along each loop
+        (``ψ_q − ψ_p`` = the outward flux of the directed edge ``p → q``), with
+        ``Lψ_h = 0`` at interior vertices (no vorticity: curl free) and a
+        constant on every hole chosen for zero circulation around it; its
+        fluxes ``d0 ψ_h`` are divergence free in every triangle
+        (``d1 d0 = 0``). The solver then runs with zero boundary fluxes and
+        re-adds ``ψ_h`` after every Poisson solve, so the backtracking sees the
+        whole velocity (§4.5). ``open_edges`` ``(nbe,)`` bool marks inflow and
+        outflow edges (default: nonzero flux): their points are not kept on
+        the wall; vertices of edges with inward flux are the inlet, where
+        fresh fluid with zero vorticity enters each step; vorticity leaves
+        through the outlet with the fluid. ``None`` removes the field.
+        Returns ``ψ_h`` ``(V,)``.
+        """
+        nbe = len(self.boundary_edges)
+        nv = self.complex.n_vertices
+        if outward_flux is None:
+            flux = np.zeros(nbe)
+        else:
+            flux = np.asarray(outward_flux, dtype=float).reshape(-1)
+        if flux.shape != (nbe,):
+            raise ValueError(f"outward_flux must have one value per boundary edge ({nbe})")
+        if not np.all(np.isfinite(flux)):
+            raise ValueError("the boundary fluxes must be finite")
+        psi_b = np.zeros(nv)
+        if nbe:
+            p, q = self._wall_pq
+            loop_id, s_start = self._wall_edges[3], self._wall_edges[4]
+            scale = max(np.abs(flux).sum(), 1e-300)
+            net = np.bincount(loop_id, weights=flux)
+            if np.any(np.abs(net) > 1e-9 * scale):
+                raise ValueError("the boundary fluxes of every boundary loop must sum to zero (incompressible fluid); "
+                                 f"net outflow {net[np.argmax(np.abs(net))]:.3g} m²/s")
+            order = np.lexsort((s_start, loop_id))
+            csum = np.cumsum(flux[order])
+            first = np.r_[True, loop_id[order][1:] != loop_id[order][:-1]]
+            base = np.maximum.accumulate(np.where(first, np.arange(nbe), 0))
+            before = csum - flux[order] - (csum[base] - flux[order][base])  # flux from the loop start to p
+            psi_b[p[order]] = before
+        psi = psi_b.copy()
+        if len(self.free) and nbe:
+            psi[self.free] = self._poisson.solve(-(self.laplacian.tocsr()[self.free] @ psi_b))
+        if len(self.hole_vertex_sets):
+            c = np.linalg.solve(self._hole_M, -(self._hole_SL @ psi))
+            psi = psi + self._hole_H @ c
+        self.boundary_flux = flux
+        if open_edges is None:
+            open_edges = np.abs(flux) > 1e-12 * max(np.abs(flux).max(initial=0.0), 1e-300)
+        self.open_edges = np.asarray(open_edges, dtype=bool).reshape(nbe).copy()
+        if not flux.any():
+            psi = np.zeros(nv)
+            self.open_edges[:] = False
+        self.inflow_stream_function = psi
+        e = self.complex.edges[self.boundary_edges]
+        self.inflow_vertices = np.unique(e[self.open_edges & (flux < 0)])
+        self.outflow_vertices = np.setdiff1d(np.unique(e[self.open_edges]), self.inflow_vertices)
+        # wall points that move freely: midpoints of open edges, boundary vertices with open edges only
+        free = np.zeros(self.n_wall_points, dtype=bool)
+        if nbe:
+            free[:nbe] = self.open_edges
+            on_wall = np.zeros(nv, dtype=bool)
+            on_wall[e[~self.open_edges].ravel()] = True
+            bv = self.boundary_vertices
+            free[nbe:] = ~on_wall[bv]
+        self._free_wall_points = free
+        self._set_no_slip()
+        self._solve_stream()
+        return psi
+
+    @property
+    def inflow_fluxes(self) -> np.ndarray:
+        """``(E,)`` fluxes ``d0 ψ_h`` of the harmonic inflow/outflow field (zeros without one)."""
+        return self.d0 @ self.inflow_stream_function
 
     def _update_velocity(self):
         self.fluxes = self.d0 @ self.stream_function
@@ -694,7 +982,11 @@ class SurfaceFluid:
                 else:
                     _, kk, tt = self._project_wall(p[self._wall_start:], with_parameter=True)
                     wall = (kk, tt)
-            gam[self._wall_seg] = self._wall_circulations(field_at or self.velocity_at, *wall)
+            wc = self._wall_circulations(field_at or self.velocity_at, *wall)
+            if self.open_edges.any():  # inflow/outflow edges are no wall: their points move freely (trapezoid)
+                seg_open = np.concatenate([self.open_edges, self.open_edges])
+                wc = np.where(seg_open, gam[self._wall_seg], wc)
+            gam[self._wall_seg] = wc
         return self.loop_matrix @ gam
 
     # ------------------------------------------------------------ forces
@@ -738,11 +1030,23 @@ class SurfaceFluid:
         p = self.backtrack(p0, dt)
         wall = None
         if self.n_wall_points:
-            p[self._wall_start:], kk, tt = self._project_wall(p[self._wall_start:], with_parameter=True)
+            wp = p[self._wall_start:]
+            proj, kk, tt = self._project_wall(wp, with_parameter=True)
+            # wall points slide along the wall; points of inflow/outflow edges are carried freely
+            # (outlet points come from upstream, inlet points stay clamped on the inlet)
+            p[self._wall_start:] = np.where(self._free_wall_points[:, None], wp, proj)
             wall = (kk, tt)
         new = self.loop_circulations(p, wall=wall)
         if self.update == "corrected":
-            new = self.vorticity + new - self.loop_circulations()
+            corrected = self.vorticity + new - self.loop_circulations()
+            # outlet cells take the circulation of the fluid arriving (Fig. 6 as printed): their stored Ω does not
+            # enter the Poisson solve, so a remembered value would never be flushed out with the fluid
+            corrected[self.outflow_vertices] = new[self.outflow_vertices]
+            new = corrected
+        if len(self.inflow_vertices):
+            new[self.inflow_vertices] = 0.0  # fresh, irrotational fluid enters through the inlet
+        if self.viscosity > 0 and len(self.no_slip_vertices):
+            new = self._no_slip_vorticity(new)
         if self.viscosity > 0:
             w = self._viscous_factor(dt).solve(new)
             new = self.star0 * w
@@ -751,19 +1055,34 @@ class SurfaceFluid:
         self.time += dt
         return self
 
-    def advect(self, field, dt: float, vertex_velocities=None):
+    def advect(self, field, dt: float, vertex_velocities=None, scheme: str = "linear"):
         """Semi-Lagrangian advection of a per-vertex field ``(V,)`` or ``(V, c)`` by ``dt`` with the current velocity.
 
-        Each vertex is backtracked and the field is interpolated linearly at
-        the foot point. Returns the new field (same shape).
+        ``scheme="linear"``: each vertex is backtracked and the field is
+        interpolated linearly at the foot point (first-order diffusive).
+        ``"maccormack"``: that result ``φ̂`` is traced forward again
+        (``φ̃``) and half the round-trip error is removed,
+        ``φ̂ + ½(φ − φ̃)`` (second order), then clamped to the range of ``φ``
+        on the foot point's triangle — no new extrema, far less smearing
+        (measured in ``tests/solvers/test_fluid_inflow.py``). Returns the new
+        field (same shape).
         """
+        if scheme not in ("linear", "maccormack"):
+            raise ValueError("scheme must be 'linear' or 'maccormack'")
         field = np.asarray(field, dtype=float)
         if field.shape[0] != self.complex.n_vertices:
             raise ValueError("field must have one row per vertex")
         start = self.positions
         foot = self.backtrack(start, dt)
         s, b, _, _ = self.locator.locate(foot)
-        return interpolate_vertex_field(field, self.sorted_faces, s, b)
+        hat = interpolate_vertex_field(field, self.sorted_faces, s, b)
+        if scheme == "linear":
+            return hat
+        ahead = self.backtrack(start, -dt)
+        s2, b2, _, _ = self.locator.locate(ahead)
+        tilde = interpolate_vertex_field(hat, self.sorted_faces, s2, b2)
+        corners = field[self.sorted_faces[s]]  # (V, 3[, c]) values on the foot triangle
+        return np.clip(hat + 0.5 * (field - tilde), corners.min(axis=1), corners.max(axis=1))
 
 
 class SurfaceFlowSimulation:
@@ -778,6 +1097,13 @@ class SurfaceFlowSimulation:
     initial_vorticity : callable ``ω(points) -> (n,)`` (1/s) or ``(V,)`` densities.
     dye : ``(V, 3)`` per-vertex colours (any number of columns).
     periodic : optional ``(offsets, period)`` for a flat torus.
+    inflow_vertices, outflow_vertices, inflow_speed : a uniform normal inflow
+        of ``inflow_speed`` (m/s) through the boundary edges between inlet
+        vertices, leaving through those between outlet vertices (ch. 9 §4.5,
+        :meth:`SurfaceFluid.uniform_inflow_fluxes`); the inlet keeps its
+        initial dye (streaks of the fluid entering).
+    dye_advection : ``'linear'`` (default) or ``'maccormack'`` (sharper, ~2× the
+        dye cost; :meth:`SurfaceFluid.advect`).
 
     ``step()`` advances one frame and returns the dye ``(V, 3)``;
     ``iter_frames(n)`` yields ``n`` frames (frame 0 — the initial state — is
@@ -785,7 +1111,8 @@ class SurfaceFlowSimulation:
     """
 
     def __init__(self, vertices, faces, *, viscosity: float = 0.0, frame_dt: float = 1.0 / 24.0, substeps: int = 1,
-                 initial_vorticity=None, dye=None, periodic=None, **fluid_options):
+                 initial_vorticity=None, dye=None, periodic=None, inflow_vertices=None, outflow_vertices=None,
+                 inflow_speed: float = 0.0, dye_advection: str = "linear", **fluid_options):
         if not np.isfinite(frame_dt) or frame_dt <= 0:
             raise ValueError("frame_dt must be positive")
         if int(substeps) < 1:
@@ -794,6 +1121,18 @@ class SurfaceFlowSimulation:
         n = self.fluid.complex.n_vertices
         if initial_vorticity is not None:
             self.fluid.set_vorticity(initial_vorticity)
+        if dye_advection not in ("linear", "maccormack"):
+            raise ValueError("dye_advection must be 'linear' or 'maccormack'")
+        self.dye_advection = dye_advection
+        self.held_dye = np.zeros(0, dtype=np.int64)
+        if inflow_speed:
+            if not np.isfinite(inflow_speed) or inflow_speed < 0:
+                raise ValueError("inflow_speed must be a finite number >= 0")
+            if inflow_vertices is None or outflow_vertices is None:
+                raise ValueError("an inflow needs inlet and outlet vertices")
+            self.fluid.set_boundary_flux(self.fluid.uniform_inflow_fluxes(inflow_vertices, outflow_vertices,
+                                                                          inflow_speed))
+            self.held_dye = self.fluid.inflow_vertices  # the inlet keeps feeding its initial dye
         if dye is None:
             dye = np.ones((n, 3))
         dye = np.asarray(dye, dtype=float)
@@ -808,7 +1147,9 @@ class SurfaceFlowSimulation:
         """One frame: ``substeps`` × (advect dye, fluid step). Returns the dye ``(V, c)``."""
         h = self.frame_dt / self.substeps
         for _ in range(self.substeps):
-            self.dye = self.fluid.advect(self.dye, h)
+            held = self.dye[self.held_dye]
+            self.dye = self.fluid.advect(self.dye, h, scheme=self.dye_advection)
+            self.dye[self.held_dye] = held
             self.fluid.step(h)
         self.frame += 1
         return self.dye.copy()

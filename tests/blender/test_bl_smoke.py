@@ -420,3 +420,98 @@ def test_keyframed_emitter_rate_is_followed_frame_by_frame(scene):
     assert np.allclose(puff[:5], steady[:5], rtol=1e-5)  # same until the rate drops
     assert steady[8] > 1.3 * steady[5]  # a steady emitter keeps adding smoke …
     assert puff[8] <= 1.01 * puff[5]  # … the puff does not
+
+
+def test_rebake_reuses_the_material_so_user_edits_survive(scene):
+    """The output material is reused by a re-bake: nodes a user added and values a user changed stay; of the panel's
+    settings only those changed since the last bake are written (here the glow)."""
+    domain, _ = _smoke_scene(scene, frames=3)
+    assert bpy.ops.object.ddg_smoke_bake() == {"FINISHED"}
+    out = bpy.data.objects["Jar_ddg_smoke"]
+    mat = _inputs(out)["Material"]
+    n_mat = len(bpy.data.materials)
+    nodes = mat.node_tree.nodes
+    vol = next(n for n in nodes if n.bl_idname == "ShaderNodeVolumePrincipled")
+    vol.inputs["Color"].default_value = (0.2, 0.5, 0.9, 1.0)  # the user's tint
+    note = nodes.new("ShaderNodeValue")
+    note.label = "User node"
+    domain.ddg_smoke.emission_strength = 1.5  # a panel change
+    bpy.context.view_layer.objects.active = domain
+    assert bpy.ops.object.ddg_smoke_bake() == {"FINISHED"}
+    assert _inputs(out)["Material"] == mat and out.data.materials[0] == mat and len(bpy.data.materials) == n_mat
+    assert any(n.label == "User node" for n in mat.node_tree.nodes)
+    vol = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeVolumePrincipled")
+    assert tuple(vol.inputs["Color"].default_value)[:3] == pytest.approx((0.2, 0.5, 0.9))
+    glow = next(n for n in mat.node_tree.nodes if n.label == "Emission Strength")
+    assert glow.inputs[1].default_value == pytest.approx(1.5)
+    domain.ddg_smoke.smoke_color = (0.9, 0.1, 0.1)  # now the panel colour changes: it is applied
+    assert bpy.ops.object.ddg_smoke_bake() == {"FINISHED"}
+    assert tuple(vol.inputs["Color"].default_value)[:3] == pytest.approx((0.9, 0.1, 0.1))
+    # a material of the user's own in the modifier is used as it is
+    own = bpy.data.materials.new("My Smoke")
+    mod = out.modifiers["DDG Smoke"]
+    _smoke_output()._set_inputs(mod, {"Material": own})
+    assert _inputs(out)["Material"] == own, _inputs(out)
+    assert bpy.ops.object.ddg_smoke_bake() == {"FINISHED"}
+    assert _inputs(out)["Material"] == own and own.get("ddg_smoke_material") is None
+    # clear removes only what the bake made
+    bpy.context.view_layer.objects.active = out
+    assert bpy.ops.object.ddg_smoke_clear() == {"FINISHED"}
+    assert bpy.data.materials.get("My Smoke") is own
+
+
+def _channel_object(name, length=1.0, width=0.3, spacing=0.03, hole=((0.3, 0.0), 0.04)):
+    import importlib
+
+    surface = importlib.import_module("bl_ext.user_default.ddg_physics.solvers.fluid.surface")
+    v, f = surface.channel_mesh(length, width, spacing, *hole)
+    me = bpy.data.meshes.new(name)
+    me.from_pydata(v.tolist(), [], f.tolist())
+    me.update()
+    obj = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(obj)
+    for group, where in (("ddg_inflow", v[:, 0] < 1e-9), ("ddg_outflow", v[:, 0] > length - 1e-9)):
+        obj.vertex_groups.new(name=group).add(np.flatnonzero(where).tolist(), 1.0, "REPLACE")
+    dye = np.c_[(v[:, 1] > 0).astype(float), np.zeros(len(v)), (v[:, 1] <= 0).astype(float), np.ones(len(v))]
+    me.color_attributes.new("Dye", "FLOAT_COLOR", "POINT").data.foreach_set("color", dye.astype(np.float32).ravel())
+    obj.ddg_smoke.domain_type = "SURFACE"
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o is obj)
+    bpy.context.view_layer.objects.active = obj
+    return obj, v
+
+
+def test_surface_channel_with_inflow_and_a_sticky_obstacle(scene):
+    """Fig. 7 set-up through the operator: fluid enters at 1 m/s through ddg_inflow, leaves through ddg_outflow;
+    the dye (red above the axis, blue below) is carried downstream and the inlet keeps its colours."""
+    scene.frame_start, scene.frame_end = 1, 13
+    scene.render.fps, scene.render.fps_base = 24, 1.0
+    ch, v = _channel_object("Channel")
+    s = ch.ddg_smoke
+    s.inflow_speed = 1.0
+    s.viscosity = 1e-3
+    s.no_slip_obstacles = True
+    s.sharp_dye = True
+    assert bpy.ops.object.ddg_smoke_bake() == {"FINISHED"}  # no ddg_vorticity attribute: starts irrotational
+    out = bpy.data.objects["Channel_ddg_smoke"]
+
+    def dye(f):
+        d = np.empty(3 * len(v), np.float32)
+        out.data.attributes[f"dye_{f:04d}"].data.foreach_get("vector", d)
+        return d.reshape(-1, 3).astype(float)
+
+    first, last = dye(1), dye(13)
+    inlet = v[:, 0] < 1e-9
+    assert np.allclose(last[inlet], first[inlet], atol=1e-6)  # the inlet feeds its dye
+    # 0.5 s at 1 m/s: the upstream half keeps its bands (a uniform stream ahead of the disk) …
+    ahead = (v[:, 0] < 0.2) & (np.abs(v[:, 1]) > 0.05)
+    assert np.allclose(last[ahead], first[ahead], atol=0.1)
+    # … and behind the disk the two colours have been carried round it and mixed into its wake
+    wake = (v[:, 0] > 0.4) & (v[:, 0] < 0.7) & (np.abs(v[:, 1]) < 0.03)
+    assert np.abs(last[wake] - first[wake]).max() > 0.2
+    assert last.min() >= -1e-6 and last.max() <= 1 + 1e-6
+    # a missing vertex group is refused, nothing changed
+    s.outflow_group = "nope"
+    with pytest.raises(RuntimeError, match="Outflow vertex group 'nope'"):
+        bpy.ops.object.ddg_smoke_bake()
+    assert bpy.data.objects.get("Channel_ddg_smoke") is out and out.data.attributes.get("dye_0013") is not None

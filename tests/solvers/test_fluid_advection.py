@@ -12,6 +12,7 @@ from solvers.fluid.advection import (
     interpolate_vertex_field,
     loop_circulation,
     ring_pairs,
+    simplex_neighbors,
     tet_flux_normals,
     triangle_flux_normals,
     vertex_velocity_matrix,
@@ -113,6 +114,38 @@ def test_locator_planar_inside_and_clamped_outside():
     d_clamp = np.linalg.norm(pos[out] - p[out], axis=1)
     d_vert = np.min(np.linalg.norm(p[out][:, None, :] - v[None, cx.boundary_simplices(0)], axis=2), axis=1)
     assert np.all(d_clamp <= d_vert + 1e-12)
+
+
+def test_neighbors_and_the_walking_locator_agree_with_a_fresh_search():
+    """The walk from the previous query's simplices (across the most negative facet) finds what a cold search
+    finds — inside, clamped outside, and across a hole (an annulus: walks that leave through the inner wall)."""
+    from solvers.fluid.surface import annulus_mesh
+
+    v, f = annulus_mesh(1.0, 0.3, 0.08)
+    cx = SimplicialComplex.from_faces(f, v)
+    tri = cx.simplices(2)
+    nb = simplex_neighbors(tri)
+    # brute force: simplex t and nb[t, j] share exactly the facet opposite corner j
+    for t in range(0, len(tri), 23):
+        for j in range(3):
+            facet = set(np.delete(tri[t], j))
+            others = [u for u in range(len(tri)) if u != t and facet <= set(tri[u])]
+            assert (others[0] if others else -1) == nb[t, j]
+    corners = simplex_corners(cx)
+    walker = SimplexLocator(corners, tri)
+    rng = np.random.default_rng(1)
+    p = np.c_[rng.uniform(-1.2, 1.2, (2000, 2)), np.zeros(2000)]
+    walker.locate(p)
+    for step in range(6):  # move the points: 0.4 to 2 edge lengths, some across the hole or out of the domain
+        p = p + np.c_[rng.normal(0, 0.04 * (step + 1), (2000, 2)), np.zeros(2000)]
+        s1, b1, pos1, in1 = walker.locate(p)
+        s0, b0, pos0, in0 = SimplexLocator(corners, tri).locate(p)  # no hint: the centroid tree
+        assert np.array_equal(in1, in0)
+        assert np.allclose(pos1, pos0, atol=1e-12)
+        same = s1 == s0  # a point on a shared edge may sit in either triangle: same position, same values
+        assert same.mean() > 0.99
+        assert np.allclose(np.einsum("pk,pkd->pd", b1, corners[s1]), pos1, atol=1e-12)
+    assert walker.neighbors is not None and SimplexLocator(corners, tri, period=(1.0, 1.0)).neighbors is None
 
 
 def test_locator_tets_and_periodic_and_sphere():
