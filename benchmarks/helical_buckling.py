@@ -13,6 +13,11 @@ relaxes under viscous drag (γ = 5) until φ0 and s* change by less than 1e-6
 per time unit. Linearly implicit steps with the inextensibility constraints
 in the step (h = 0.01). A small initial kink (3e-2 rad, 7e-5 of slack) breaks the symmetry.
 
+``--dt`` sets our step (0.05 is the coarsest that follows the loading: 0.1 turns the clamp 97° per step and
+ends at φ0 = 0.64) and ``--implicit-stiffness`` its stiffness. Our wall times count the simulation only: the
+φ0/s* fit after every time unit is timed separately (``wall_seconds_measuring``), as PyElastica's positions are
+measured outside its clock.
+
 Measured on the equilibrium: the tangent deviation φ^j = arccos(t^j·e_x) per
 edge, φ0 = max φ, the envelope f = (cos φ − cos φ0)/(1 − cos φ0) against arc
 length, and s* fitted by least squares to f ≈ tanh²((s − s_c)/s*) (centre
@@ -80,7 +85,7 @@ def measure(x):
     return phi0, s_star, s_c, linf
 
 
-def run(n, dt=0.01, drag=5.0, t_twist=10.0, t_shorten=10.0, t_max=200.0, tol=1e-6):
+def run(n, dt=0.01, drag=5.0, t_twist=10.0, t_shorten=10.0, t_max=200.0, tol=1e-6, implicit_stiffness="straight"):
     rest = np.c_[np.linspace(0.0, L, n), np.zeros(n), np.zeros(n)]
     topo = RodTopology.from_counts([n])
     model = RodModel(topo, rest, bending_stiffness=ALPHA, twist_stiffness=BETA, linear_density=1.0,
@@ -96,22 +101,26 @@ def run(n, dt=0.01, drag=5.0, t_twist=10.0, t_shorten=10.0, t_max=200.0, tol=1e-
         return np.zeros(3), np.array([-(SHORTENING - slack) * u, 0.0, 0.0])
 
     sim = RodSimulation(model, x0, clamp_start=True, clamp_end=True, twist_schedule=twist,
-                        translation_schedule=shorten, dt=dt, drag=drag, integrator="implicit")
+                        translation_schedule=shorten, dt=dt, drag=drag, integrator="implicit",
+                        implicit_stiffness=implicit_stiffness)
     t0 = time.perf_counter()
     per_unit = int(round(1.0 / dt))
     prev = None
     history = []
+    t_measuring = 0.0  # the per-time-unit φ0/s* fits are not simulation time (PyElastica's are done outside its clock)
     while sim.time < t_max:
         for _ in range(per_unit):
             sim.advance()
         if sim.time < t_twist + t_shorten:
             continue
+        tm = time.perf_counter()
         cur = measure(sim.x)
-        history.append((sim.time, cur[0], cur[1], time.perf_counter() - t0))
+        t_measuring += time.perf_counter() - tm
+        history.append((sim.time, cur[0], cur[1], time.perf_counter() - t0 - t_measuring))
         if prev is not None and abs(cur[0] - prev[0]) < tol and abs(cur[1] - prev[1]) < tol:
             break
         prev = cur
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0 - t_measuring
     phi0, s_star, s_c, linf = measure(sim.x)
     twist_turns = float((sim.theta[-1] - sim.theta[0]) / (2 * np.pi))
     twist_density = 2 * np.pi * twist_turns / L
@@ -122,6 +131,7 @@ def run(n, dt=0.01, drag=5.0, t_twist=10.0, t_shorten=10.0, t_max=200.0, tol=1e-
         "s_star": s_star,
         "envelope_linf": linf,
         "wall_seconds": wall,
+        "wall_seconds_measuring": t_measuring,
         "n": n,
         "phi0_exact": PHI0_EXACT,
         "s_star_exact": S_STAR_EXACT,
@@ -221,8 +231,8 @@ def run_pyelastica(python, n, drag=5.0, t_load=20.0, t_end=60.0):
             "end_shortening": float(L - np.linalg.norm(x[-1] - x[0])), "history": history}
 
 
-def compare_pyelastica(python, n, t_end):
-    ours = run(n)
+def compare_pyelastica(python, n, t_end, dt=0.01, implicit_stiffness="straight"):
+    ours = run(n, dt=dt, implicit_stiffness=implicit_stiffness)
     theirs = run_pyelastica(python, n, t_end=t_end)
     t_load = 20.0
     out = {"n": n, "ddg_rods": {k: v for k, v in ours.items() if k != "history"},
@@ -247,12 +257,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=160, help="rod vertices")
     ap.add_argument("--dt", type=float, default=0.01, help="time step")
+    ap.add_argument("--implicit-stiffness", default="straight", choices=("straight", "current"),
+                    help="K of our implicit step (RodSimulation implicit_stiffness)")
     ap.add_argument("--convergence", type=int, nargs="+", metavar="N", help="run these vertex counts and report orders")
     ap.add_argument("--pyelastica", metavar="PYTHON", help="interpreter of a throwaway venv with pyelastica: compare with it")
     ap.add_argument("--pyelastica-time", type=float, default=60.0, help="PyElastica's simulated time units (≥ 20)")
     args = ap.parse_args(argv)
     if args.convergence:
-        runs = [run(n, dt=args.dt) for n in args.convergence]
+        runs = [run(n, dt=args.dt, implicit_stiffness=args.implicit_stiffness) for n in args.convergence]
         for r in runs:
             r.pop("history")
         for r in runs:
@@ -271,9 +283,10 @@ def main(argv=None) -> int:
     if args.n < 10:
         ap.error("n must be at least 10")
     if args.pyelastica:
-        print(json.dumps(compare_pyelastica(args.pyelastica, args.n, args.pyelastica_time)))
+        print(json.dumps(compare_pyelastica(args.pyelastica, args.n, args.pyelastica_time, dt=args.dt,
+                                            implicit_stiffness=args.implicit_stiffness)))
         return 0
-    res = run(args.n, dt=args.dt)
+    res = run(args.n, dt=args.dt, implicit_stiffness=args.implicit_stiffness)
     res.pop("history")
     print(json.dumps(res))
     return 0

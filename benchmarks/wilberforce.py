@@ -13,9 +13,15 @@ by the rod solver (solvers/rods/rigid.py). Protocol:
    det(K − ω²M) = 0; energy goes back and forth between bouncing and twisting with the beat period
    T_b = 2π/(ω₂ − ω₁). The bob's moment of inertia is tuned so that k/m = κ/I (full energy exchange).
 3. **Dynamics**: hold the bob δz higher by a static force, release it without drag, simulate several beat
-   periods with symplectic Euler + the coupled fast projection (explicit: a coarse, heavy-ish wire keeps the
-   stable step at 0.15 ms — 0.3 ms blows up; the linearly implicit step overdamps the helix's torsion, see the solver's note); fit z(t) with two damped sinusoids (scipy.optimize.curve_fit) for ω₁, ω₂; also read the beat
-   period off the envelope of z(t) and the fraction of the oscillation energy that reaches the torsional mode.
+   periods with symplectic Euler + the coupled fast projection (default; explicit: a coarse, heavy-ish wire keeps
+   the stable step at 0.15 ms — 0.3 ms blows up) or, with ``--integrator implicit``, the linearly implicit step
+   with ``--implicit-stiffness`` ``current`` (default: the Gauss–Newton stiffness about the current state,
+   solvers/rods/stiffness.py; measured at ``--dt 2e-3``: beat 2.199 s vs 2.197 s theory, 95 % of the energy reaches
+   the twisting, decay 0.10/0.19 1/s; at 4e-3: 2.204 s, 93 %, 0.20/0.38 1/s) or ``straight`` (the old stencil,
+   which overdamps the helix's torsion); fit z(t) with two damped sinusoids (scipy.optimize.curve_fit) for ω₁, ω₂;
+   also read the beat period off the envelope of z(t) and the fraction of the oscillation energy that reaches the
+   torsional mode. The statics use the implicit step with the same ``--implicit-stiffness`` (fixed points are exact;
+   ``--static-dt 0.02 --relax-seconds 3`` reproduce k, κ to 1e-5).
 
 Prints one JSON object (last line). ``--turns``, ``--per-turn``, ``--beats`` and ``--dt`` set the size.
 """
@@ -68,7 +74,8 @@ def make_sim(args, model, pts, inertia_z, damping, dt=None):
     body = RigidBody(0, "end", mass=args.mass, inertia=inertia, center=bob,
                      drag=damping * 2 * args.mass * 10.0, angular_drag=damping * 2 * inertia_z * 10.0)
     return RodSimulation(model, clamp_start=True, bodies=[body], gravity=(0, 0, -G), drag=damping * args.rod_drag,
-                         dt=args.dt if dt is None else dt, integrator="implicit")
+                         dt=args.dt if dt is None else dt, integrator="implicit",
+                         implicit_stiffness=args.implicit_stiffness)
 
 
 def state(sim):
@@ -106,6 +113,9 @@ def main(argv=None):
     ap.add_argument("--integrator", default="symplectic", choices=("symplectic", "implicit"),
                     help="integrator of the released motion (the implicit step's straight-rod stabiliser damps the "
                          "helix's torsional mode; see RodSimulation._body_implicit_velocity)")
+    ap.add_argument("--implicit-stiffness", default="current", choices=("current", "straight"),
+                    help="K of the implicit step (statics and an implicit release): the Gauss–Newton Hessian about the "
+                         "current state (default) or the old straight-rod stencil")
     ap.add_argument("--beats", type=float, default=1.25)
     ap.add_argument("--static-dt", type=float, default=5e-3, help="time step of the static relaxations (their fixed points are exact)")
     ap.add_argument("--statics-only", action="store_true")

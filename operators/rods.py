@@ -168,6 +168,14 @@ class DDG_PG_rod(bpy.types.PropertyGroup):
         ("IMPLICIT", "Implicit", "Linearly implicit Euler: stable at large steps, slightly damped"),
         ("SYMPLECTIC", "Symplectic", "Symplectic Euler (explicit): energy-faithful but needs small steps for stiff rods"),
     ], description="Time integrator of the centerline")
+    implicit_stiffness: EnumProperty(name="Implicit Stiffness", default="AUTO", items=[
+        ("AUTO", "Auto", "Current State with an attached body (a spring with a weight keeps its twisting motion), "
+                         "else Straight"),
+        ("STRAIGHT", "Straight", "Constant straight-rod stencil: factorised once, cheapest; damps the rigid rotation of "
+                                 "curved rods (a helical spring turning about its axis)"),
+        ("CURRENT", "Current State", "Gauss–Newton stiffness about the current shape, refactorised every step: curved "
+                                     "rods and springs move without that damping (slower per step)"),
+    ], description="Stiffness used by the implicit integrator's step")
     energy_preserving: BoolProperty(name="Energy-Preserving Constraints", default=False,
                                     description="Project constraints along the previous step's edges (SHAKE): conserves energy and momenta; off: fast projection, a little numerical damping")
 
@@ -751,6 +759,8 @@ class OBJECT_OT_ddg_rod_bake(BakeOperatorMixin, bpy.types.Operator):
                                 contact_iterations=lead.contact_iterations,
                                 gravity=gravity, drag=drag, dt=dt, substeps=substeps,
                                 integrator="implicit" if lead.integrator == "IMPLICIT" else "symplectic",
+                                implicit_stiffness=("current" if lead.implicit_stiffness == "CURRENT"
+                                                    or (lead.implicit_stiffness == "AUTO" and bodies) else "straight"),
                                 projection="shake" if lead.energy_preserving else "fast",
                                 bodies=bodies or None, collider_schedule=collider_schedule)
         except ValueError as exc:
@@ -927,6 +937,8 @@ class DDG_PT_rod_physics(DDGPhysicsPanel, bpy.types.Panel):
         col.separator()
         col.prop(s, "substeps")
         col.prop(s, "integrator")
+        if s.integrator == "IMPLICIT":
+            col.prop(s, "implicit_stiffness")
         col.prop(s, "energy_preserving")
         col.label(text=f"Frames {context.scene.frame_start}–{context.scene.frame_end} (scene range)")
         row = layout.row(align=True)

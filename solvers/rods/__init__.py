@@ -12,7 +12,8 @@ transport, Bishop frames, curvature binormal), :mod:`.model` (energy,
 (fast manifold projection), :mod:`.simulation` (symplectic Euler and a
 linearly implicit step), :mod:`.cross_section`, :mod:`.resample`,
 :mod:`.contact` (rod–rod and self-contact), :mod:`.rigid` (rigid bodies welded
-to rod ends, §8), :mod:`.analysis` (validation measurements).
+to rod ends, §8), :mod:`.stiffness` (Gauss–Newton stiffness about the current
+state for the implicit step), :mod:`.analysis` (validation measurements).
 """
 
 from .contact import MeshColliders, contact_candidates, resolve_contacts, segment_closest_points

@@ -23,7 +23,11 @@ step ``h`` (Algorithm 1 of ch. 6):
      rods, so one sparse LU per step costs O(N). This removes the explicit
      ``h ∝ l²`` limit of bending (high modes are damped, low modes are
      accurate), and its fixed points are exactly the constrained equilibria
-     (an implicit step followed by a mass-metric projection is not);
+     (an implicit step followed by a mass-metric projection is not).
+     With ``implicit_stiffness='current'`` K is instead the Gauss–Newton Hessian
+     of the strains about the current state in (x, θ) (:mod:`.stiffness`), with
+     the θ-rates as extra unknowns (:meth:`_current_implicit_velocity`): it
+     annihilates rigid motions, so curved rods' rotations are not damped;
 3. ``x ← x + h v⁺``, clamped vertices placed on their schedule;
 4. manifold projection onto inextensible edges (§8.1): Goldenthal's fast
    projection (``'fast'``) or its SHAKE variant with the constraint gradients
@@ -42,6 +46,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -71,6 +76,9 @@ def _per_rod_bool(value, n_rods, name):
 
 class RodSimulation:
     """Stateful rod dynamics: validate in ``__init__``, then :meth:`advance`, :meth:`step`, :meth:`iter_frames`.
+
+    ``dense_limit`` (class attribute): the ``'current'`` implicit step solves with dense LU up to this many
+    (x, θ) unknowns (3N + E) and with sparse LU above (measured crossover, see :meth:`_current_implicit_velocity`).
 
     Parameters
     ----------
@@ -102,10 +110,16 @@ class RodSimulation:
         ``contact_radius``, else 0.
     collider_schedule : ``t ↦ (V, 3)`` collider vertex positions at time t (s) for animated colliders
         (same triangles); the colliders are moved to the step's end time before contacts are resolved.
+    implicit_stiffness : the stiffness K of the implicit step: ``'straight'`` (default) the constant straight-rod
+        stencil of the module docstring, or ``'current'`` the Gauss–Newton Hessian about the current configuration
+        in (x, θ) (:mod:`.stiffness`; θ-rates are extra unknowns of the step, assembled and factorised every step).
+        ``'current'`` annihilates rigid motions, so curved rods (helical springs) are not damped by it.
     bodies : list of :class:`~.rigid.RigidBody` welded to rod ends (§8; one per rod end, not at a
         clamped end), integrated by this simulation (:mod:`.rigid`); gravity acts on them too. With
         bodies the projection is always ``'fast'`` (the coupled metric of §8.1).
     """
+
+    dense_limit = 200
 
     def __init__(self, model: RodModel, positions=None, velocities=None, *, clamp_start=False, clamp_end=False,
                  twist_schedule: Callable | None = None, translation_schedule: Callable | None = None,
@@ -113,7 +127,7 @@ class RodSimulation:
                  integrator: str = "implicit", projection_tol: float = 1e-10, theta_tol: float = 1e-10,
                  max_projection_iter: int = 25, projection: str = "fast", implicit_weight: float = 1.0,
                  contact_radius=None, contact_iterations: int = 4, colliders=None, collider_radius=None,
-                 bodies=None, collider_schedule: Callable | None = None):
+                 bodies=None, collider_schedule: Callable | None = None, implicit_stiffness: str = "straight"):
         topo = model.topology
         self.model = model
         self.topology = topo
@@ -134,6 +148,9 @@ class RodSimulation:
             raise ValueError("projection must be 'fast' or 'shake'")
         self.projection = projection
         self.implicit_weight = float(implicit_weight)
+        if implicit_stiffness not in ("straight", "current"):
+            raise ValueError("implicit_stiffness must be 'straight' or 'current'")
+        self.implicit_stiffness = implicit_stiffness
         cs = _per_rod_bool(clamp_start, R, "clamp_start")
         ce = _per_rod_bool(clamp_end, R, "clamp_end")
         if np.any((cs | ce) & topo.closed):
@@ -465,6 +482,12 @@ class RodSimulation:
                 bodies.P = bodies.P + h * body_force
                 bodies.L = bodies.L + h * body_torque
                 body_v, body_w = bodies.velocity()
+        elif self.implicit_stiffness == "current":
+            v_new, body_v, body_w = self._current_implicit_velocity(h, f, v_fixed, body_force if bodies is not None else None,
+                                                                    body_torque if bodies is not None else None)
+            if bodies is not None:
+                bodies.P = bodies.mass[:, None] * body_v
+                bodies.L = np.einsum("bij,bj->bi", bodies.world_inertia(), body_w)
         elif bodies is not None:
             v_new, body_v, body_w = self._body_implicit_velocity(h, f, v_fixed, body_force, body_torque)
             bodies.P = bodies.mass[:, None] * body_v
@@ -541,7 +564,8 @@ class RodSimulation:
         Limitation (measured, ``benchmarks/wilberforce.py``): K is the straight-rod stencil on all three
         coordinates, so on naturally curved rods it also acts as a viscosity ``h·K`` on rigid rotations of the
         curved parts; a helical spring turning about its axis is then strongly damped (the torsional mode of a
-        Wilberforce pendulum is overdamped at h = 4 ms). Use ``integrator='symplectic'`` for such springs.
+        Wilberforce pendulum is overdamped at h = 4 ms). Use ``implicit_stiffness='current'``
+        (:meth:`_current_implicit_velocity`) or ``integrator='symplectic'`` for such springs.
         """
         from .rigid import skew
 
@@ -646,6 +670,167 @@ class RodSimulation:
         v_new[free] = sol[:nbody].reshape(nf, 3)
         y = sol[nbody:n_unk].reshape(nb, 6)
         v_new[wv] = np.einsum("kij,kj->ki", T, y[wb])
+        return v_new, y[:, :3], y[:, 3:]
+
+    def _current_implicit_velocity(self, h, f, v_fixed, body_force=None, body_torque=None):
+        """The linearly implicit step with K the Gauss–Newton Hessian about the current state (:mod:`.stiffness`).
+
+        Unknowns ``q``: the free vertices' velocities, the free edges' θ-rates ``w`` (θ is quasistatic, so its rows
+        carry no inertia: they are the linearised condition ∂E/∂θ = 0 and eliminate θ exactly as
+        ``K_xx − K_xθ K_θθ⁻¹ K_θx``), each composite body's ``(V, ω)`` and the constraint multipliers. The full rates
+        ``z = (v (3N), w (E)) = S q + z_c``: welded vertices ``v_a = V + ω × d_a``, welded edges ``w = ω·t`` (the
+        body's spin about the edge), clamped vertices their schedule, clamped θ-rates 0. With
+        ``H = diag(M + hD, 0) + γh²K``::
+
+            [ SᵀHS + B   (G S_x)ᵀ ] [q]   [ Sᵀ(b − H z_c) + (P, L) + h (F, τ) ]
+            [ G S_x      −εI      ] [λ] = [ −C/h − G z_c                        ]
+
+        with ``b = (M v + h f)`` on the free vertices and ``B`` the bodies' composite mass minus their welded
+        vertex masses (as in :meth:`_body_implicit_velocity`). Returns ``(v (N, 3), V (B, 3), ω (B, 3))``.
+        """
+        from .rigid import skew
+        from .stiffness import gauss_newton_stiffness
+
+        topo, model, bodies = self.topology, self.model, self.bodies
+        N, E = topo.n_vertices, topo.n_edges
+        nb = 0 if bodies is None else bodies.n
+        welded_v = self.welded
+        free = ~(self.fixed | welded_v)
+        nf = int(free.sum())
+        fidx = np.full(N, -1)
+        fidx[free] = np.arange(nf)
+        welded_e = np.zeros(E, bool)
+        if bodies is not None:
+            welded_e[bodies.edge] = True
+        theta_free = ~self.prescribed
+        nt = int(theta_free.sum())
+        tidx = np.full(E, -1)
+        tidx[theta_free] = np.arange(nt)
+        n_body0 = 3 * nf + nt
+        nq = n_body0 + 6 * nb
+        c3 = np.arange(3)
+        # S: (3N + E) × nq
+        fv = np.flatnonzero(free)
+        rows = [(3 * fv[:, None] + c3).ravel(), 3 * N + np.flatnonzero(theta_free)]
+        cols = [(3 * fidx[fv][:, None] + c3).ravel(), 3 * nf + tidx[theta_free]]
+        vals = [np.ones(3 * nf), np.ones(nt)]
+        if bodies is not None:
+            wv = bodies.vertices.ravel()
+            wb = np.repeat(np.arange(nb), 2)
+            d = self.x[wv] - bodies.r[wb]
+            T = np.zeros((len(wv), 3, 6))
+            T[:, :, :3] = np.eye(3)
+            T[:, :, 3:] = -skew(d)
+            rows.append(np.broadcast_to((3 * wv[:, None] + c3)[:, :, None], T.shape).ravel())
+            cols.append(np.broadcast_to((n_body0 + 6 * wb[:, None, None] + np.arange(6)), T.shape).ravel())
+            vals.append(T.ravel())
+            te = self.geo.tangents[bodies.edge]  # (B, 3)
+            rows.append(np.repeat(3 * N + bodies.edge, 3))
+            cols.append((n_body0 + 6 * np.arange(nb)[:, None] + 3 + c3).ravel())
+            vals.append(te.ravel())
+        n_full = 3 * N + E
+        dense = n_full <= self.dense_limit  # small rods: dense LU beats scipy.sparse's per-call overhead
+        rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        if dense:
+            S = None
+            n_id = 3 * nf + nt  # the first rows/cols entries are unit entries (free vertices and θ), the rest body
+            id_rows, id_cols = rows[:n_id], cols[:n_id]
+            w_rows_u = np.unique(rows[n_id:])
+            Sw = np.zeros((len(w_rows_u), 6 * nb))  # body block of S: welded rows × body columns
+            Sw[np.searchsorted(w_rows_u, rows[n_id:]), cols[n_id:] - n_body0] = vals[n_id:]
+
+            def s_mul(Mx):  # Mx @ S for a dense (k, n_full) matrix
+                out = np.zeros((Mx.shape[0], nq))
+                out[:, id_cols] = Mx[:, id_rows]
+                if nb:
+                    out[:, n_body0:] += Mx[:, w_rows_u] @ Sw
+                return out
+
+            def st_mul(Y):  # Sᵀ @ Y for a dense (n_full, k) matrix or (n_full,) vector
+                out = np.zeros((nq,) + Y.shape[1:])
+                out[id_cols] = Y[id_rows]
+                if nb:
+                    out[n_body0:] += Sw.T @ Y[w_rows_u]
+                return out
+        else:
+            S = sp.csr_matrix((vals, (rows, cols)), shape=(n_full, nq))
+        K = gauss_newton_stiffness(model, self.geo, self.theta, dense=dense)
+        m = model.vertex_mass
+        diag = np.concatenate([np.repeat(m + h * self.vertex_drag, 3), np.zeros(E)])
+        # a tiny θ regularisation keeps K_θθ regular for straight, untwisted free rods
+        theta_reg = 1e-9 * h * h * float(np.mean(2.0 * model.twist_stiffness / model.rest_joint_lengths) + 1e-300)
+        diag[3 * N:] = theta_reg
+        if dense:
+            H = (self.implicit_weight * h * h) * K
+            H[np.diag_indices(n_full)] += diag
+        else:
+            H = (sp.diags(diag) + (self.implicit_weight * h * h) * K).tocsr()
+        z_c = np.zeros(n_full)
+        z_c[: 3 * N] = np.where(self.fixed[:, None], v_fixed, 0.0).ravel()
+        b = np.zeros(n_full)
+        b[: 3 * N] = np.where(free[:, None], m[:, None] * self.v + h * f, 0.0).ravel()
+        if dense:
+            A = st_mul(s_mul(H))
+            rhs = st_mul(b - H @ z_c)
+        else:
+            A = S.T @ (H @ S)
+            rhs = S.T @ (b - H @ z_c)
+        if bodies is not None:
+            m6 = np.zeros((nb, 6, 6))
+            m6[:, :3, :3] = bodies.mass[:, None, None] * np.eye(3)
+            m6[:, 3:, 3:] = bodies.world_inertia()
+            np.add.at(m6, wb, -m[wv][:, None, None] * np.einsum("kai,kaj->kij", T, T))
+            bi = n_body0 + 6 * np.arange(nb)[:, None] + np.arange(6)
+            br, bc = np.broadcast_to(bi[:, :, None], m6.shape).ravel(), np.broadcast_to(bi[:, None, :], m6.shape).ravel()
+            if dense:
+                np.add.at(A, (br, bc), m6.ravel())
+            else:
+                A = A + sp.csr_matrix((m6.ravel(), (br, bc)), shape=(nq, nq))
+            rhs[n_body0:] += np.concatenate([bodies.P + h * body_force, bodies.L + h * body_torque], axis=1).ravel()
+        if model.stretch_stiffness is None:
+            head, tail = topo.edge_head, topo.edge_tail
+            rigid = (self.fixed[head] & self.fixed[tail]) | (welded_v[head] & welded_v[tail])
+            edges = np.flatnonzero(~rigid)
+            ne = len(edges)
+            e = self.x[head[edges]] - self.x[tail[edges]]
+            rl = model.rest_lengths[edges]
+            grad = 2.0 * e / rl[:, None]
+            C = (np.einsum("ij,ij->i", e, e) - rl**2) / rl
+            r = np.repeat(np.arange(ne), 6)
+            c = np.concatenate([3 * head[edges][:, None] + c3, 3 * tail[edges][:, None] + c3], axis=1).ravel()
+            gv = np.concatenate([grad, -grad], axis=1).ravel()
+            eps = 1e-10 * 4.0 / m.mean()
+            if dense:
+                G = np.zeros((ne, 3 * N))
+                G[r, c] = gv
+                Gq = s_mul(np.concatenate([G, np.zeros((ne, E))], axis=1))
+                KKT = np.zeros((nq + ne, nq + ne))
+                KKT[:nq, :nq] = A
+                KKT[:nq, nq:] = Gq.T
+                KKT[nq:, :nq] = Gq
+                KKT[np.arange(nq, nq + ne), np.arange(nq, nq + ne)] = -eps
+            else:
+                G = sp.csr_matrix((gv, (r, c)), shape=(ne, 3 * N))
+                Gq = (G @ S[: 3 * N]).tocsr()
+                KKT = sp.bmat([[A, Gq.T], [Gq, -eps * sp.identity(ne)]], format="csc")
+            low = -C / h - G @ z_c[: 3 * N]
+            full_rhs = np.concatenate([rhs, low])
+            sol = (scipy.linalg.solve(KKT, full_rhs, assume_a="sym", check_finite=False) if dense
+                   else spla.splu(KKT).solve(full_rhs))[:nq]
+        else:
+            sol = scipy.linalg.solve(A, rhs, assume_a="pos", check_finite=False) if dense else spla.splu(sp.csc_matrix(A)).solve(rhs)
+        if dense:
+            z = z_c.copy()
+            z[id_rows] += sol[id_cols]
+            if nb:
+                z[w_rows_u] += Sw @ sol[n_body0:]
+        else:
+            z = S @ sol + z_c
+        v_new = z[: 3 * N].reshape(N, 3)
+        v_new[self.fixed] = v_fixed[self.fixed]
+        if bodies is None:
+            return v_new, None, None
+        y = sol[n_body0:].reshape(nb, 6)
         return v_new, y[:, :3], y[:, 3:]
 
     def _resolve_contacts(self, x_new):

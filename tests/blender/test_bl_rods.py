@@ -485,3 +485,42 @@ def test_rest_shape_from_another_curve(scene):
     assert chord == pytest.approx(2 * radius, rel=0.03)  # curled into its rest half circle
     assert np.allclose(np.linalg.norm(np.diff(p24, axis=0), axis=1), np.linalg.norm(np.diff(p1, axis=0), axis=1), rtol=1e-5)
     assert arc.data.shape_keys is None  # the rest curve is only read
+
+
+def test_wilberforce_spring_twists_its_bob_with_the_current_stiffness(scene):
+    """A 5-turn helical spring (Direct α = 0.1, β = 0.025 N·m², 0.06 kg/m) with a 0.5 kg disc (I = 9.4e-4 kg·m²)
+    dropped from the unloaded shape: its bouncing turns into twisting within ~1.2 s (the Wilberforce beat). With
+    Implicit Stiffness Auto (→ Current State with an attached body) the disc turns by up to 1.76 rad by frame 30
+    (measured); the straight-rod stencil damps the spring's rotation about its axis (0.32 rad)."""
+    scene.frame_start, scene.frame_end = 1, 30
+    scene.render.fps = 24
+    s_ = np.linspace(0.0, 5, 41)
+    pts = np.c_[0.03 * np.cos(2 * np.pi * s_), 0.03 * np.sin(2 * np.pi * s_), 1.0 - 0.04 * s_]
+    turned = {}
+    for mode in ("AUTO", "STRAIGHT"):
+        bpy.ops.mesh.primitive_cylinder_add(vertices=32, radius=0.0612, depth=0.03, location=(0, 0, pts[-1, 2] - 0.02))
+        bob = bpy.context.object
+        obj = _poly_curve(f"Spring_{mode}", pts)
+        s = obj.ddg_rod
+        s.vertex_count = len(pts)
+        s.radius = 0.00156
+        s.density = 7850.0
+        s.stiffness_mode = "DIRECT"
+        s.bending_stiffness, s.twist_stiffness = 0.1, 0.025
+        s.naturally_straight = False
+        s.damping = 0.0
+        s.substeps = 10
+        s.attached_object = bob
+        s.body_mass_mode, s.body_mass, s.body_inertia = "MASS", 0.5, "MESH"
+        s.implicit_stiffness = mode
+        assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+        angles = []
+        for f in range(1, 31):
+            scene.frame_set(f)
+            m = bob.matrix_world
+            angles.append(math.atan2(m[1][0], m[0][0]))
+        turned[mode] = float(np.abs(np.unwrap(angles)).max())
+        assert bpy.ops.object.ddg_rod_clear() == {"FINISHED"}
+        bpy.data.objects.remove(obj)
+        bpy.data.objects.remove(bob)
+    assert turned["AUTO"] > 1.2 and turned["STRAIGHT"] < 0.25 * turned["AUTO"], turned
