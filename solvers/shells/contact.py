@@ -1,8 +1,22 @@
 """Contact of a shell with collider meshes, the ground and itself (course notes ch. 5 §6.1 "collision
-detection and response"; response in the style of Bridson et al. 2002: position push-out plus an
-inelastic, Coulomb-frictional velocity projection).
+detection and response").
 
-Everything is vectorised over vertex–triangle candidate pairs:
+Two responses:
+
+* **inside the implicit step** (the default with Newmark or backward Euler): :class:`ContactPotential`
+  adds energies of the positions to the step's incremental potential, so Newton's line search and
+  Jacobian see the contact — a C² one-sided penalty on the signed distance to the nearest candidate
+  collider triangle (:func:`point_triangle_distance`, :func:`contact_penalty`) or the height above the
+  ground, and IPC's lagged, smoothed Coulomb friction potential (Li et al. 2020, "Incremental Potential
+  Contact", §5: normal forces frozen at the step's start, tangent plane frozen, smoothing ``f0``), with
+  candidates from a cKDTree once per step (:func:`build_contact_potential`) and an inelastic velocity
+  filter after the solve (:meth:`ContactPotential.filter_response`);
+* **after the step by projection** (explicit integration, self-collision, and the safety net for a vertex
+  that ends behind a collider surface), in the style of Bridson et al. 2002: position push-out plus an
+  inelastic, Coulomb-frictional velocity projection — cheap, but on a stiff membrane the push-out
+  stretches the sheet and injects energy (measured: a cotton drape thrown to z ≈ 2.5 m).
+
+The projection is vectorised over vertex–triangle candidate pairs:
 
 * candidates from a ``scipy.spatial.cKDTree`` over triangle centroids (colliders: built once, or once
   per step for animated ones; self-collision: once per step), queried with the ``k`` nearest
@@ -31,6 +45,9 @@ from .forces import scatter_vectors
 
 __all__ = [
     "closest_points_barycentric",
+    "point_triangle_distance",
+    "ContactPotential",
+    "build_contact_potential",
     "subdivide_large_triangles",
     "ShellColliders",
     "apply_contact_response",
@@ -403,3 +420,397 @@ class SelfCollision:
             dv = (np.tile(-mu, 4) * beta * wm[verts])[:, None] * np.tile(nrm[h], (4, 1))
             v += scatter_vectors(verts, dv, n) / np.maximum(count, 1.0)[:, None]
         return fixed
+
+
+# --- contact inside the implicit solve ------------------------------------------------------------
+
+def point_triangle_distance(p, a, b, c, with_hessian=False):
+    """Signed distance from points ``p`` to triangles ``(a, b, c)`` (all ``(K, 3)``), with its derivatives in ``p``.
+
+    Returns ``(d (K,), n (K, 3), weights (K, 3))`` and, if asked, the exact Hessian ``∇²d (K, 3, 3)``:
+    ``d = s |p − q(p)|`` with ``q`` the closest point (weights of :func:`closest_points_barycentric`) and
+    ``s = ±1`` the side of the triangle's plane (``N`` the unit normal of ``(b − a) × (c − a)``; ``+1`` in
+    the plane), ``∇d = n = s (p − q)/|p − q|`` (the closest point's own motion is tangent to ``p − q``, so
+    it drops out), ``∇²d = s (I − r̂ r̂ᵀ − P)/|p − q|`` with ``r̂ = (p − q)/|p − q|`` and ``P = ∂q/∂p`` the
+    projector onto the closest feature's affine span: ``I − N Nᵀ`` over the face interior (so there
+    ``d = N·(p − a)``, ``n = N``, ``∇²d = 0``), ``t tᵀ`` on an edge of direction ``t``, ``0`` at a corner.
+    ``d`` is continuous except beside the triangle in its own plane (an open boundary), where ``s`` flips.
+    """
+    q, w = closest_points_barycentric(p, a, b, c)
+    r = p - q
+    dist = np.linalg.norm(r, axis=1)
+    N = np.cross(b - a, c - a)
+    N /= np.maximum(np.linalg.norm(N, axis=1), 1e-300)[:, None]
+    nonzero = w > 0
+    count = nonzero.sum(axis=1)
+    face = count == 3
+    side = np.where(_dot(r, N) < 0, -1.0, 1.0)
+    safe = np.where(dist > 0, dist, 1.0)
+    d = np.where(face, _dot(p - a, N), side * dist)
+    n = np.where((face | (dist == 0))[:, None], N, (side / safe)[:, None] * r)
+    if not with_hessian:
+        return d, n, w
+    K = len(p)
+    eye = np.broadcast_to(np.eye(3), (K, 3, 3))
+    P = np.zeros((K, 3, 3))
+    edge = np.flatnonzero(count == 2)
+    if len(edge):
+        corners = np.stack([a[edge], b[edge], c[edge]], axis=1)  # (e, 3, 3)
+        order = np.argsort(~nonzero[edge], axis=1, kind="stable")[:, :2]  # the two corners of the edge
+        e0 = corners[np.arange(len(edge)), order[:, 0]]
+        e1 = corners[np.arange(len(edge)), order[:, 1]]
+        t = e1 - e0
+        t /= np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+        P[edge] = t[:, :, None] * t[:, None, :]
+    rh = r / safe[:, None]
+    H = (side / safe)[:, None, None] * (eye - rh[:, :, None] * rh[:, None, :] - P)
+    H[face | (dist == 0)] = 0.0
+    return d, n, w, H
+
+
+def _mollified_friction(y, eps):
+    """IPC's smoothed Coulomb profile (Li et al. 2020, eq. 15): ``f0(y)`` (energy per unit force), ``f1 = f0'``
+    and ``f1(y)/y`` for tangential slips ``y ≥ 0`` (m) with smoothing length ``eps`` (m): ``f1`` rises from 0
+    to 1 over ``[0, eps]`` (static friction as a stiff spring), then is 1 (kinetic friction)."""
+    inside = y < eps
+    yi = np.where(inside, y, 0.0)
+    f0 = np.where(inside, -yi ** 3 / (3 * eps * eps) + yi * yi / eps + eps / 3.0, y)
+    f1 = np.where(inside, -yi * yi / (eps * eps) + 2.0 * yi / eps, 1.0)
+    f1_over_y = np.where(inside, -yi / (eps * eps) + 2.0 / eps, 1.0 / np.maximum(y, 1e-300))
+    df1 = np.where(inside, -2.0 * yi / (eps * eps) + 2.0 / eps, 0.0)
+    return f0, f1, f1_over_y, df1
+
+
+def contact_penalty(gap, kappa, width):
+    """The one-sided penalty ``ψ(g)`` of a gap ``g = d̂ − d`` (m, positive when the contact acts) with its
+    first two derivatives ``(ψ, ψ', ψ'')`` (all ``(k,)``): 0 for ``g ≤ 0``, a cubic onset
+    ``κ g³/(6w)`` over ``0 < g ≤ w`` (stiffness rising from 0 to ``κ``, so ``ψ`` is C² and Newton converges
+    quadratically on a vertex that rests at the onset), then the quadratic ``κ (g²/2 − w g/2 + w²/6)``.
+    ``κ`` N/m, ``w`` m."""
+    g = np.maximum(gap, 0.0)
+    w = np.maximum(width, 1e-300)
+    onset = g <= w
+    psi = np.where(onset, kappa * g ** 3 / (6.0 * w), kappa * (0.5 * g * g - 0.5 * w * g + w * w / 6.0))
+    dpsi = np.where(onset, kappa * g * g / (2.0 * w), kappa * (g - 0.5 * w))
+    ddpsi = np.where(onset, kappa * g / w, kappa)
+    return psi, dpsi, ddpsi
+
+
+class ContactPotential:
+    """Contact of one implicit step as energies of the sheet's positions (ground plane and collider meshes).
+
+    Built once per step (:func:`build_contact_potential`); the Newton solve of
+    :class:`.integrators.ImplicitSolver` adds ``c_x h² (E_n + D_t)`` to its incremental potential and the
+    Gauss–Newton Hessian to its Jacobian.
+
+    * normal: one-sided penalty per contact vertex ``E_n = ψ(d̂ − d_i)`` (:func:`contact_penalty`: zero for
+      ``d_i ≥ d̂``, a C² cubic onset over the band, then ``≈ ½ κ_i (d̂ − d_i)²``),
+      with ``d_i`` the distance to the nearest candidate collider triangle (:func:`point_triangle_distance`;
+      the distance to the union, C¹ outside a convex collider) or the height above the ground,
+      ``d̂ = clearance + band`` (the penalty starts ``band`` before the clearance, so a vertex rests just
+      outside the clearance; the onset width is the band), ``κ_i = stiffness_ratio · m_i / (c_x h²)`` (a vertex predicted a depth ``δ``
+      beyond ``d̂`` is stopped at ``δ / (1 + stiffness_ratio)``);
+    * friction: IPC's lagged dissipative potential ``D_t = Σ μ λ_i ε f0(|u_i|/ε)``-style
+      (:func:`_mollified_friction`) of the tangential slip ``u_i = T_i (x_i − x_i⁰ − Δc_i)`` relative to the
+      collider (``T_i = I − n_i n_iᵀ`` with the normal frozen at the step's start, ``Δc_i`` the collider's
+      displacement there), ``λ_i = κ_i (d̂ − d_i)`` the normal force (N) of the current Newton iterate, frozen
+      during each line search (:meth:`update_normal_forces`): the friction force never exceeds ``μ λ_i``;
+    * the distance is signed over a triangle's interior (:func:`point_triangle_distance`), so an iterate
+      that pushes a vertex through a collider face meets a growing penalty, not a hump it can pass.
+
+    Attributes: ``vertices`` ``(k,)`` contact vertex ids (a vertex may hold a ground and a collider slot),
+    per slot ``kappa`` N/m, ``d_hat`` m, ``mu``, ``normal0`` ``(k, 3)``, ``x0`` ``(k, 3)``, ``carry`` ``(k, 3)``
+    (collider displacement over the step), ``collider_velocity`` ``(k, 3)`` m/s; ``normal_force`` ``(k,)`` N.
+    """
+
+    def __init__(self, n, ground, colliders, friction_eps):
+        self.n = int(n)
+        self.ground = ground        # dict of per-slot arrays (see build_contact_potential) or None
+        self.coll = colliders       # the same, plus per-pair candidate triangles (pair_slot, a, b, c, N)
+        self.eps = float(friction_eps)
+        g_ids = np.zeros(0, np.int64) if ground is None else ground["vertices"]
+        c_ids = np.zeros(0, np.int64) if colliders is None else colliders["vertices"]
+        self.vertices = np.concatenate([g_ids, c_ids])
+        self.n_ground = len(g_ids)
+        self.normal_force = np.zeros(len(self.vertices))
+        self._cache = None
+
+    def __len__(self):
+        return len(self.vertices)
+
+    # --- per-slot geometry --------------------------------------------------------------------
+    def _collider_distances(self, x, with_hessian=False):
+        """Per collider slot: ``(d, n, H or None)`` for its nearest candidate triangle."""
+        c = self.coll
+        ps = c["pair_slot"]
+        p = x[c["vertices"][ps]]
+        out = point_triangle_distance(p, c["a"], c["b"], c["c"], with_hessian)
+        d, nrm, w = out[0], out[1], out[2]
+        # nearest candidate per slot by unsigned distance (pairs are grouped by slot, in slot order)
+        k = len(c["vertices"])
+        order = np.lexsort((np.abs(d), ps))
+        first = np.concatenate([[True], ps[order][1:] != ps[order][:-1]])
+        best = order[first]
+        assert len(best) == k
+        H = out[3][best] if with_hessian else None
+        return d[best], nrm[best], H
+
+    def _slots(self, x, with_hessian=False):
+        """Per slot ``(gap = d̂ − d (k,), normal ∇d (k, 3), ∇²d (k, 3, 3) or None)`` (the last one is cached)."""
+        key = x[self.vertices]
+        cached = self._cache
+        if cached is not None and (cached[0] or not with_hessian) and np.array_equal(cached[1], key):
+            return cached[2], cached[3], cached[4] if with_hessian else None
+        out = self._slots_uncached(x, with_hessian)
+        self._cache = (with_hessian, key.copy(), *out)
+        return out
+
+    def _slots_uncached(self, x, with_hessian):
+        gaps, normals, hess = [], [], []
+        if self.ground is not None:
+            g = self.ground
+            z = x[g["vertices"], 2]
+            gaps.append(g["level_hat"] - z)
+            normals.append(np.tile([0.0, 0.0, 1.0], (len(z), 1)))
+            if with_hessian:
+                hess.append(np.zeros((len(z), 3, 3)))
+        if self.coll is not None:
+            d, nrm, H = self._collider_distances(x, with_hessian)
+            gaps.append(self.coll["d_hat"] - d)
+            normals.append(nrm)
+            if with_hessian:
+                hess.append(H)
+        gap = np.concatenate(gaps) if gaps else np.zeros(0)
+        nrm = np.concatenate(normals) if normals else np.zeros((0, 3))
+        H = (np.concatenate(hess) if hess else np.zeros((0, 3, 3))) if with_hessian else None
+        return gap, nrm, H
+
+    def _param(self, name):
+        parts = []
+        if self.ground is not None:
+            parts.append(self.ground[name])
+        if self.coll is not None:
+            parts.append(self.coll[name])
+        return np.concatenate(parts, axis=0)
+
+    # --- energies ------------------------------------------------------------------------------
+    def normal_energy_gradient(self, x):
+        """``(E_n J, ∇E_n (n, 3))`` of the penalty alone."""
+        gap, nrm, _ = self._slots(x)
+        psi, dpsi, _ = contact_penalty(gap, self._param("kappa"), self._param("width"))
+        grad = scatter_vectors(self.vertices, -dpsi[:, None] * nrm, self.n)
+        return float(np.sum(psi)), grad
+
+    def normal_hessian(self, x, exact=False):
+        """Hessian of ``E_n`` ``(3n, 3n)`` csr: Gauss–Newton ``κ n nᵀ`` per active slot, or with ``exact`` also
+        the (negative semidefinite) curvature term ``−κ (d̂ − d) ∇²d``."""
+        gap, nrm, H = self._slots(x, with_hessian=exact)
+        _, dpsi, ddpsi = contact_penalty(gap, self._param("kappa"), self._param("width"))
+        blocks = ddpsi[:, None, None] * nrm[:, :, None] * nrm[:, None, :]
+        if exact:
+            blocks = blocks - dpsi[:, None, None] * H
+        return self._assemble(blocks)
+
+    def _slip(self, x):
+        x0 = self._param("x0")
+        carry = self._param("carry")
+        n0 = self._param("normal0")
+        rel = x[self.vertices] - x0 - carry
+        u = rel - np.einsum("ij,ij->i", rel, n0)[:, None] * n0
+        return u, n0
+
+    def friction_energy_gradient(self, x):
+        """``(D_t J, ∇D_t (n, 3))`` with the frozen normal forces."""
+        mu_l = self._param("mu") * self.normal_force
+        if not np.any(mu_l > 0):
+            return 0.0, np.zeros((self.n, 3))
+        u, _ = self._slip(x)
+        y = np.linalg.norm(u, axis=1)
+        f0, _, f1y, _ = _mollified_friction(y, self.eps)
+        E = float(np.sum(mu_l * f0))
+        grad = scatter_vectors(self.vertices, (mu_l * f1y)[:, None] * u, self.n)
+        return E, grad
+
+    def friction_hessian(self, x):
+        """Hessian of ``D_t`` ``(3n, 3n)`` csr (PSD: ``μλ [f1' ûûᵀ + f1/y (T − ûûᵀ)]``)."""
+        mu_l = self._param("mu") * self.normal_force
+        u, n0 = self._slip(x)
+        y = np.linalg.norm(u, axis=1)
+        _, _, f1y, df1 = _mollified_friction(y, self.eps)
+        uh = u / np.maximum(y, 1e-300)[:, None]
+        uu = uh[:, :, None] * uh[:, None, :]
+        T = np.eye(3) - n0[:, :, None] * n0[:, None, :]
+        small = y < 1e-14 * max(self.eps, 1e-300)
+        blocks = mu_l[:, None, None] * np.where(small[:, None, None], f1y[:, None, None] * T,
+                                                df1[:, None, None] * uu + f1y[:, None, None] * (T - uu))
+        return self._assemble(blocks)
+
+    def energy_gradient(self, x):
+        """``(E_n + D_t, ∇ (n, 3))``."""
+        En, gn = self.normal_energy_gradient(x)
+        Et, gt = self.friction_energy_gradient(x)
+        return En + Et, gn + gt
+
+    def hessian(self, x):
+        """The SPD part ``(3n, 3n)`` the Newton Jacobian takes: Gauss–Newton normal plus friction."""
+        return self.normal_hessian(x) + self.friction_hessian(x)
+
+    def _assemble(self, blocks):
+        dof = 3 * self.vertices[:, None] + np.arange(3)
+        rows = np.repeat(dof, 3, axis=1).ravel()
+        cols = np.tile(dof, (1, 3)).ravel()
+        n3 = 3 * self.n
+        return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(n3, n3))
+
+    # --- lagging, admissibility, response -----------------------------------------------------
+    def update_normal_forces(self, x):
+        """Freeze ``λ_i = ψ'(d̂ − d_i)`` (N) at ``x`` for the friction potential."""
+        gap, _, _ = self._slots(x)
+        self.normal_force = contact_penalty(gap, self._param("kappa"), self._param("width"))[1]
+
+    def start_positions(self):
+        """``(n, 3)`` positions with the contact vertices at the step's start (others zero: unused)."""
+        x = np.zeros((self.n, 3))
+        x[self.vertices] = self._param("x0")
+        return x
+
+    def has_friction(self) -> bool:
+        """Whether any slot has a friction force bound ``μ λ > 0`` now."""
+        return bool(np.any(self._param("mu") * self.normal_force > 0))
+
+    def active(self, x):
+        """``(slot mask (k,), normals (k, 3))``: the slots whose penalty acts at ``x``."""
+        gap, nrm, _ = self._slots(x)
+        return gap > 0, nrm
+
+    def filter_response(self, x, v, a):
+        """After the solve: at every active slot remove the normal velocity relative to the collider and the
+        outward normal acceleration (in place on ``v``, ``a`` ``(n, 3)``) — the contact is inelastic (the
+        vertex has arrived at the contact: the approach of this step, which an implicit velocity
+        ``(x − x̂)``-based update still holds, is gone, and it does not bounce back), and the stored contact
+        acceleration does not lift it off in the next predictor. Only kinetic energy is removed. Returns ``(active ground slots, active collider slots)``."""
+        on, nrm = self.active(x)
+        counts = (int(on[:self.n_ground].sum()), int(on[self.n_ground:].sum()))
+        if not on.any():
+            return counts
+        ids = self.vertices[on]
+        nrm = nrm[on]
+        cv = self._param("collider_velocity")[on]
+        rel = v[ids] - cv
+        out_v = np.einsum("ij,ij->i", rel, nrm)
+        out_a = np.maximum(np.einsum("ij,ij->i", a[ids], nrm), 0.0)
+        # a vertex with two slots (ground and a collider) gets both corrections
+        np.subtract.at(v, ids, out_v[:, None] * nrm)
+        np.subtract.at(a, ids, out_a[:, None] * nrm)
+        return counts
+
+
+def build_contact_potential(x_start, guess, movable, masses, h, c_x, *, ground_height=None, colliders=None,
+                            sheet_thickness=0.0, friction=0.0, stiffness_ratio=1.0e4, band_fraction=0.1,
+                            band_floor=0.0, friction_velocity=4.0e-3, onset_fraction=0.01):
+    """The :class:`ContactPotential` of one step from ``x_start`` (positions at its start) and ``guess``
+    (the Newton start), or ``None`` when no vertex can come near a collider or the ground in this step.
+
+    Candidates: vertices within ``d̂ + travel`` of the ground, and for colliders the ``k`` nearest triangle
+    centroids (cKDTree of :class:`ShellColliders`) of every movable vertex within reach + ``d̂`` + travel
+    (``travel = 2 max |guess − x_start| + d̂``), keeping the triangles the vertex was in front of at the
+    step's start. ``band = band_fraction × clearance + band_floor`` (m). Colliders must already be at the
+    step's end (``set_vertices``); their placement at the start is the one they kept.
+    """
+    x_start = np.asarray(x_start, float)
+    guess = np.asarray(guess, float)
+    n = len(x_start)
+    masses = np.asarray(masses, float)
+    motion = float(np.sqrt(np.max(np.einsum("ij,ij->i", guess - x_start, guess - x_start), initial=0.0)))
+    k_scale = float(stiffness_ratio) / (float(c_x) * h * h)
+    eps = float(friction_velocity) * h
+    ground = None
+    if ground_height is not None:
+        clearance = float(sheet_thickness)
+        d_hat = clearance + band_fraction * clearance + band_floor
+        level_hat = float(ground_height) + d_hat
+        travel = 2.0 * motion + d_hat
+        low = np.minimum(x_start[:, 2], guess[:, 2])
+        ids = np.flatnonzero(movable & (low < level_hat + travel))
+        if len(ids):
+            ground = dict(vertices=ids, level_hat=np.full(len(ids), level_hat), kappa=k_scale * masses[ids],
+                          width=np.full(len(ids), onset_fraction * (d_hat - clearance)),
+                          mu=np.full(len(ids), float(friction)), x0=x_start[ids].copy(),
+                          carry=np.zeros((len(ids), 3)), collider_velocity=np.zeros((len(ids), 3)),
+                          normal0=np.tile([0.0, 0.0, 1.0], (len(ids), 1)))
+    coll = None
+    if colliders is not None:
+        coll = _collider_slots(colliders, x_start, guess, movable, masses, k_scale, motion, h,
+                               float(sheet_thickness), float(friction), band_fraction, band_floor, onset_fraction)
+    if ground is None and coll is None:
+        return None
+    return ContactPotential(n, ground, coll, eps)
+
+
+def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sheet_thickness, friction,
+                    band_fraction, band_floor, onset_fraction):
+    th_max = float(col.thickness.max())
+    clear_max = sheet_thickness + th_max
+    dhat_max = clear_max * (1.0 + band_fraction) + band_floor
+    travel = 2.0 * motion + dhat_max
+    bound = col.reach + dhat_max + travel
+    lo, hi = col.lower - bound, col.upper + bound
+    near = movable & (np.all((x_start >= lo) & (x_start <= hi), axis=1) | np.all((guess >= lo) & (guess <= hi), axis=1))
+    idx = np.flatnonzero(near)
+    if len(idx) == 0:
+        return None
+    k = col.k_nearest
+    dist, tri = col.tree.query(x_start[idx], k=k, distance_upper_bound=bound)
+    dist, tri = dist.reshape(len(idx), k), tri.reshape(len(idx), k)
+    ok = np.isfinite(dist)
+    vi = np.broadcast_to(np.arange(len(idx))[:, None], ok.shape)[ok]
+    ti = tri[ok]
+    if len(ti) == 0:
+        return None
+    pa, pb, pc, pn = col._prev
+    clearance = sheet_thickness + col.thickness[ti]
+    p0 = x_start[idx[vi]]
+    front = np.einsum("ij,ij->i", p0 - pa[ti], pn[ti]) >= -clearance
+    vi, ti, clearance, p0 = vi[front], ti[front], clearance[front], p0[front]
+    if len(ti) == 0:
+        return None
+    # keep the slots (vertices) whose nearest candidate is within reach of d̂ during the step (at the
+    # start or at the Newton start)
+    d0 = np.abs(point_triangle_distance(p0, pa[ti], pb[ti], pc[ti])[0])
+    d1 = point_triangle_distance(guess[idx[vi]], col.a[ti], col.b[ti], col.c[ti])[0]
+    d_hat_pair = clearance * (1.0 + band_fraction) + band_floor
+    slack = np.minimum(d0, d1) - d_hat_pair
+    order = np.lexsort((d0, vi))
+    first = np.concatenate([[True], vi[order][1:] != vi[order][:-1]])
+    best = order[first]                               # nearest candidate per vertex at the start
+    keep_v = np.zeros(len(idx), bool)
+    np.logical_or.at(keep_v, vi, slack <= travel)
+    if not keep_v.any():
+        return None
+    # pairs: of the kept vertices, the triangles that can come within d̂ during the step (the distance to a
+    # triangle changes by at most the vertex's travel)
+    sel = keep_v[vi] & (slack <= travel)
+    vi, ti, d_hat_pair = vi[sel], ti[sel], d_hat_pair[sel]
+    slot_of = np.full(len(idx), -1)
+    slot_vertices_local = np.flatnonzero(keep_v)
+    slot_of[slot_vertices_local] = np.arange(len(slot_vertices_local))
+    ps = slot_of[vi]
+    order = np.argsort(ps, kind="stable")
+    vi, ti, ps, d_hat_pair = vi[order], ti[order], ps[order], d_hat_pair[order]
+    ids = idx[slot_vertices_local]
+    # per slot: the start's nearest feature gives the frozen friction normal and the collider's motion
+    d_all, n_all, w_all = point_triangle_distance(x_start[idx[vi]], pa[ti], pb[ti], pc[ti])
+    o2 = np.lexsort((np.abs(d_all), ps))
+    f2 = o2[np.concatenate([[True], ps[o2][1:] != ps[o2][:-1]])]
+    t_best, w_best = ti[f2], w_all[f2]
+    normal0 = n_all[f2]
+    old = w_best[:, :1] * pa[t_best] + w_best[:, 1:2] * pb[t_best] + w_best[:, 2:] * pc[t_best]
+    new = w_best[:, :1] * col.a[t_best] + w_best[:, 1:2] * col.b[t_best] + w_best[:, 2:] * col.c[t_best]
+    carry = new - old
+    mu = col.friction[t_best] if col.own_friction else np.full(len(ids), friction)
+    # per-slot d̂: that of its nearest pair (thickness is per triangle)
+    d_hat_slot = d_hat_pair[f2]
+    return dict(vertices=ids, pair_slot=ps, a=col.a[ti], b=col.b[ti], c=col.c[ti], N=col.normal[ti],
+                d_hat=d_hat_slot, width=onset_fraction * (d_hat_slot - (sheet_thickness + col.thickness[t_best])),
+                kappa=k_scale * masses[ids], mu=mu, x0=x_start[ids].copy(),
+                carry=carry, collider_velocity=carry / h, normal0=normal0)

@@ -176,6 +176,9 @@ class ImplicitSolver:
         self.newton_tol = float(newton_tol)
         self.max_newton = int(max_newton)
         self.stall_ratio = float(stall_ratio)
+        self.contact_lag_updates = 0
+        self.contact_exact_hessian = False  # True: contact steps factorise the exact energy Hessian (SPD fallback; measured slower on a cotton drape: 1,266 vs 1,058 iterations)
+        self._factor_is_exact = False
         self.free_vertices = np.flatnonzero(self.free)
         self.free_dofs = (3 * self.free_vertices[:, None] + np.arange(3)).ravel()
         self.mass_dof = np.repeat(self.masses, 3)
@@ -195,6 +198,7 @@ class ImplicitSolver:
         self.upfront_refresh = bool(upfront_refresh)
         self._steps_since_try = 0
         self.trace = None  # a list to record (iteration, |G|, α, max|Δx|, Φ, iterations since refresh)
+        self._contact_factor = False  # the kept factor includes the last step's contact blocks
         if len(self.free_dofs) and jacobian == "CONSTANT":
             K = energy.rest_hessian()
             J = self._mass_matrix() + (self.c_x * self.h ** 2) * sp.csr_matrix(K)
@@ -252,7 +256,21 @@ class ImplicitSolver:
 
         return solve
 
-    def _refactor(self, x, exact=False):
+    def _refactor(self, x, exact=False, contact=None, clamped=False):
+        if contact is not None:
+            # the exact energy Hessian (compressed springs' negative stiffness included: a draped, compressed
+            # stiff membrane converges linearly without it), unless that gave no descent direction; the
+            # contact blocks are fixed in space (colliders are prescribed): no rotating wrapper
+            use_exact = (exact or self.contact_exact_hessian) and not clamped
+            J = self.exact_jacobian(x) if use_exact else self.refreshed_jacobian(x)
+            self._factor_is_exact = use_exact
+            J = J + (self.c_x * self.h ** 2) * self._restrict(contact.hessian(x))
+            self._contact_active = contact.active(x)[0]
+            self._solve = _factor(J, self.dof_order, symmetric=False)
+            self._contact_factor = True
+            self.refactorisations += 1
+            return
+        self._contact_factor = False
         J = self.exact_jacobian(x) if exact else self.refreshed_jacobian(x)
         raw = _factor(J, self.dof_order, symmetric=False)
         if self.rest_vertices is not None and not exact:
@@ -283,7 +301,7 @@ class ImplicitSolver:
             theta_dot_sq = float(theta_dot @ theta_dot)
         return f, float(E), theta_dot_sq
 
-    def solve(self, x_hat, v_hat, x0, v_pinned, external) -> StepState:
+    def solve(self, x_hat, v_hat, x0, v_pinned, external, contact=None) -> StepState:
         """Solve the step from the initial guess ``x0`` ``(n, 3)`` (pinned rows prescribed in it).
 
         ``v_pinned`` ``(n, 3)`` holds the pinned vertices' velocities (other rows ignored); ``external``
@@ -295,6 +313,12 @@ class ImplicitSolver:
         Newton direction is followed by a backtracking (Armijo) line search on ``Φ``; a direction of the
         exact (possibly indefinite) Jacobian that is not a descent direction is replaced by the
         constant-Jacobian one (SPD).
+
+        ``contact`` (a :class:`.contact.ContactPotential` or ``None``) adds ``c_x h² (E_n + D_t)`` to ``Φ`` and
+        ``G``: the step then starts from a Jacobian assembled at the Newton start with the contact's
+        Gauss–Newton blocks (refreshed with them on a stall or when the set of acting contacts changes); the
+        normal forces of the friction term are those of the step's start, re-frozen once at the first
+        iterate (``contact_lag_updates``, with a refactorisation: the friction stiffness scales with them).
         """
         h2 = self.c_x * self.h * self.h
         kv = self.c_v / (self.c_x * self.h)
@@ -315,6 +339,10 @@ class ImplicitSolver:
                 phi += h2 * self.air_damping * float(np.sum(m * (v_hat * uf + 0.5 * kv * uf * uf)))
             if tdsq:
                 phi += h2 * self.bending_damping / (2.0 * kv) * tdsq
+            if contact is not None:
+                Ec, gc = contact.energy_gradient(xc)
+                G = G + h2 * gc.ravel()[fd]
+                phi += h2 * Ec
             return G, vc, phi
 
         if self.rest_vertices is not None and self.jacobian == "CONSTANT":
@@ -334,6 +362,13 @@ class ImplicitSolver:
             return float(np.abs(Gv * inv_mass_dof).max(initial=0.0))
 
         damped = self.bending is not None and self.bending_damping > 0
+        if contact is not None and len(contact) == 0:
+            contact = None
+        if contact is not None:
+            contact.update_normal_forces(contact.start_positions())  # lagged: the normal forces at the step's start
+        elif self._contact_factor:  # the kept factor holds the last step's contacts: back to the constant one
+            self._solve = self._const_solve
+            self._contact_factor = False
         G, v, phi = evaluate(x)
         r_prev = float(np.linalg.norm(G))
         iterations = 0
@@ -342,19 +377,28 @@ class ImplicitSolver:
         since_refresh = 0
         scale = self.newton_tol * self.length_scale
         exact_now = False
-        if upfront and len(fd):
-            self._refactor(x)
+        if (upfront or contact is not None) and len(fd) and self.jacobian != "EXACT":
+            self._refactor(x, contact=contact)
             exact_now = True
+        lag_updates = 0
         while not converged and iterations < self.max_newton:
+            if contact is not None and 0 < iterations and lag_updates < self.contact_lag_updates:
+                contact.update_normal_forces(x)  # friction's normal forces at this iterate
+                lag_updates += 1
+                G, v, phi = evaluate(x)
+                if contact.has_friction():  # its stiffness changed with them
+                    self._refactor(x, contact=contact)
+                    exact_now = True
+                    since_refresh = 0
             if self.jacobian == "EXACT" or self._solve is None:
-                self._refactor(x, exact=self.jacobian == "EXACT")
+                self._refactor(x, exact=self.jacobian == "EXACT", contact=contact)
                 exact_now = True
             if self.jacobian == "CONSTANT" and self.rest_vertices is not None and iterations:
                 self._rotation = best_rotation(self.rest_vertices, x, self.masses)  # follow the iterate
             dx = -self._solve(G)
             slope = float(G @ dx)
-            if slope >= 0.0 and self.jacobian == "EXACT":
-                self._refactor(x)  # indefinite exact Jacobian, not a descent direction: the SPD refresh
+            if slope >= 0.0 and (self.jacobian == "EXACT" or (contact is not None and self._factor_is_exact)):
+                self._refactor(x, contact=contact, clamped=True)  # indefinite exact Jacobian, not a descent direction: the SPD refresh
                 dx = -self._solve(G)
                 slope = float(G @ dx)
             if float(np.abs(dx).max(initial=0.0)) <= scale and exact_now:
@@ -368,7 +412,7 @@ class ImplicitSolver:
                 break
             alpha = 1.0
             accepted = False
-            for _ in range(12):
+            for _ in range(12 if contact is None else 40):
                 x_try = x.copy()
                 x_try.reshape(-1)[fd] += alpha * dx
                 G_try, v_try, phi_try = evaluate(x_try)
@@ -389,7 +433,7 @@ class ImplicitSolver:
             if not accepted:
                 if exact_now or self.jacobian == "EXACT":
                     break  # no progress possible
-                self._refactor(x)
+                self._refactor(x, contact=contact)
                 exact_now = True
                 since_refresh = 0
                 continue
@@ -403,8 +447,14 @@ class ImplicitSolver:
                 r_prev = r
                 break
             stalled = r > self.stall_ratio * r_prev or since_refresh >= max(self.max_newton // 2, 2)
+            if contact is not None and not stalled and not np.array_equal(contact.active(x)[0], self._contact_active):
+                self._refactor(x, contact=contact)  # the active contacts changed: their stiffness is missing
+                exact_now = True
+                since_refresh = 0
+                r_prev = r
+                continue
             if stalled and self.jacobian != "EXACT" and since_refresh >= 2 - (iterations == since_refresh):
-                self._refactor(x)
+                self._refactor(x, contact=contact)
                 exact_now = True
                 since_refresh = 0
             r_prev = r

@@ -11,9 +11,25 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
 2. external forces ``M g`` and wind (:class:`~.forces.WindField`, evaluated at the step's start);
 3. the integrator (:mod:`.integrators`): Newmark β = ¼, γ = ½ (ch. 4 §4) solved by inexact Newton with
    the constant prefactored Jacobian (ch. 5 §6.2), explicit Newmark (β = 0), or backward Euler. Air
-   damping ``−c_air m_i v_i`` and hinge Rayleigh damping ``−c θ̇ ∇θ`` (ch. 4 §4) are implicit;
-4. contact (:mod:`.contact`): ground plane, collider meshes, optionally self-collision — push-out to
-   the thickness with an inelastic Coulomb-frictional projection of velocity and acceleration;
+   damping ``−c_air m_i v_i`` and hinge Rayleigh damping ``−c θ̇ ∇θ`` (ch. 4 §4) are implicit. With
+   Newmark, three kinds of step are taken with backward Euler instead (counted in
+   ``stats['backward_euler_steps']``): steps with contact (average acceleration has no numerical
+   dissipation, so the stiff membrane modes a contact excites — ω h ≈ 40 for cotton at 48 steps/s — ring
+   on and, through the spring nonlinearity, gain energy: measured 0.8 J → 300 J on a cotton drape; backward
+   Euler damps them like the inelastic contact it models), the first step when the initial state is far
+   from equilibrium (the elastic part of ``a_0`` would move a vertex by more than a tenth of the mean edge
+   in the predictor, e.g. a flat start with a curved rest shape: Newmark's predictor is then folded over
+   and Newton does not converge), and the retry of a Newmark step whose Newton iteration did not
+   converge (left with a residual displacement ``max|G_i|/m_i`` above ``1e-5 L``). Backward Euler
+   leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps that follow;
+4. contact (:mod:`.contact`), ground plane and collider meshes: with an implicit integrator *inside* the
+   step — a one-sided penalty on the distance to the nearest collider triangle (or the ground) and IPC's
+   lagged, smoothed Coulomb friction potential are part of the incremental potential that Newton
+   minimises (:class:`~.contact.ContactPotential`, candidates from a cKDTree once per step), followed by an
+   inelastic velocity filter (separating normal velocity and outward acceleration removed at contacts);
+   a vertex that still ends inside the clearance, and every contact of the explicit integrator, is
+   pushed out with the inelastic Coulomb-frictional projection; self-collision (optional) is always
+   resolved after the step by projection;
 5. plasticity (ch. 4 §5): where ``|θ − θ̄| > plastic_yield_angle`` the rest angle moves toward ``θ``,
    ``θ̄ ← θ̄ + min(1, plastic_rate h) (θ − θ̄ − yield · sign(θ − θ̄))`` (``set_rest_angles``), so creases
    stay after release;
@@ -32,7 +48,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contact import SelfCollision, ShellColliders, apply_contact_response, ground_contacts
+from .contact import (SelfCollision, ShellColliders, apply_contact_response, build_contact_potential,
+                      ground_contacts)
 from .forces import WindField, isotropic_damping_matrix, lumped_masses, wind_forces
 from .integrators import ImplicitSolver, predict, scheme_coefficients
 
@@ -140,6 +157,11 @@ class ShellSimulation:
     collision_thickness : m, the sheet's half thickness kept from colliders (and ``thickness`` of
         self-contact); ``friction`` Coulomb coefficient (ground, and colliders without their own).
     self_collision : vertex–triangle self-contact (:class:`~.contact.SelfCollision`).
+    implicit_contact : ground and collider contact inside the implicit solve (default; ``False`` = the
+        projection after the step). ``contact_stiffness`` the penalty ``κ_i c_x h²/m_i`` (dimensionless);
+        ``friction_velocity`` m/s the slip speed below which friction acts as static (IPC's ε_v);
+        ``contact_max_newton`` the iterations of a backward Euler step (contact, a stiff Newmark start, the
+        retry of an unconverged Newmark step), whose tolerance is ``max(newton_tol, 1e-6)``.
     plastic_yield_angle : rad or ``None`` (no plasticity); ``plastic_rate`` 1/s.
     integrator : ``'NEWMARK'`` (β = ¼, γ = ½), ``'EXPLICIT'`` (β = 0, γ = ½), ``'BACKWARD_EULER'``.
     jacobian : ``'CONSTANT'`` (inexact Newton, prefactored, exact fallback on stalls) or ``'EXACT'``.
@@ -162,7 +184,8 @@ class ShellSimulation:
                  collision_thickness=0.002, friction=0.3, self_collision=False,
                  plastic_yield_angle=None, plastic_rate=0.0, integrator="NEWMARK", jacobian="CONSTANT",
                  frame_dt=1.0 / 24.0, substeps=1, newton_tol=1e-8, max_newton=20, energy=None,
-                 stall_ratio=0.9):
+                 stall_ratio=0.9, implicit_contact=True, contact_stiffness=1.0e4, friction_velocity=4.0e-3,
+                 contact_max_newton=60):
         # --- mesh ---------------------------------------------------------------------------
         try:
             rest = np.array(rest_vertices, float)
@@ -194,6 +217,8 @@ class ShellSimulation:
         self.faces = tri
         self.n = n
         self.length_scale = extent
+        e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+        self.mean_edge = float(np.mean(np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1)))
 
         # --- options ------------------------------------------------------------------------
         if model not in MODELS:
@@ -224,6 +249,11 @@ class ShellSimulation:
         self.newton_tol = _number(newton_tol, "newton_tol", 0.0, strictly=True)
         self.max_newton = int(_number(max_newton, "max_newton", 1))
         self.ground_height = None if ground_height is None else _number(ground_height, "ground_height")
+        self.implicit_contact = bool(implicit_contact)
+        self.contact_max_newton = int(_number(contact_max_newton, "contact_max_newton", 1))
+        self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
+        self.contact_stiffness = _number(contact_stiffness, "contact_stiffness", 0.0, strictly=True)
+        self.friction_velocity = _number(friction_velocity, "friction_velocity", 0.0, strictly=True)
         self.plastic_yield_angle = None if plastic_yield_angle is None else _number(
             plastic_yield_angle, "plastic_yield_angle", 0.0)
         self.plastic_rate = _number(plastic_rate, "plastic_rate", 0.0)
@@ -290,7 +320,8 @@ class ShellSimulation:
         self.time = 0.0
         self.stats = {"steps": 0, "frames": 0, "newton_iterations": 0, "max_newton_iterations": 0,
                       "jacobian_refactorisations": 0, "unconverged_steps": 0, "collisions_resolved": 0,
-                      "ground_contacts": 0, "self_collisions_resolved": 0, "plastic_hinges": 0}
+                      "ground_contacts": 0, "self_collisions_resolved": 0, "plastic_hinges": 0,
+                      "contacts_in_solve": 0, "contact_fallbacks": 0, "backward_euler_steps": 0}
         rest_damping = None
         if self.bending is not None and self.bending_damping > 0:
             _, g, ids = self.bending.hinge_angle_gradients(rest)
@@ -303,6 +334,18 @@ class ShellSimulation:
                 bending=self.bending, bending_damping=self.bending_damping, rest_damping=rest_damping,
                 jacobian=jacobian, order=order, length_scale=extent, newton_tol=self.newton_tol,
                 max_newton=self.max_newton, stall_ratio=stall_ratio, rest_vertices=rest)
+        # backward Euler steps (module docstring, step 3) with more Newton iterations: contact steps, and
+        # Newmark's start transient and the retry of a Newmark step that did not converge
+        self.damped_solver = None
+        if integrator != "EXPLICIT":
+            if integrator == "BACKWARD_EULER" and self.contact_max_newton == self.max_newton and self.newton_tol >= 1e-6:
+                self.damped_solver = self.solver
+            else:
+                self.damped_solver = ImplicitSolver(
+                    energy, self.masses, self.free, self.dt, 1.0, 1.0, air_damping=self.air_damping,
+                    bending=self.bending, bending_damping=self.bending_damping, rest_damping=rest_damping,
+                    jacobian=jacobian, order=order, length_scale=extent, newton_tol=max(self.newton_tol, 1e-6),
+                    max_newton=self.contact_max_newton, stall_ratio=stall_ratio, rest_vertices=rest)
         self.self_collision = SelfCollision(rest, tri, np.where(self.free, 1.0 / self.masses, 0.0),
                                             self.collision_thickness) if self_collision else None
         # initial acceleration a_0 = M⁻¹ f(x_0, v_0, 0) (Newmark needs it)
@@ -337,6 +380,27 @@ class ShellSimulation:
             _, g, ids = self.bending.hinge_angle_gradients(x)
             f = f + bending_damping_forces(self.bending_damping, g, ids, v)[0]
         return f
+
+    def _residual_displacement(self, res, x_hat, external) -> float:
+        """``max_i |G_i| / m_i`` (m) of an implicit step's result: how far its remaining force imbalance would
+        move a vertex (the measure of the Newton tolerance)."""
+        f = self._forces(res.x, res.v, external)
+        G = self.masses[:, None] * (res.x - x_hat) - self.c_x * self.dt ** 2 * f
+        return float(np.abs(G[self.free] / self.masses[self.free, None]).max(initial=0.0))
+
+    def _stiff_start(self, a0, h) -> bool:
+        """Whether the elastic part of the initial acceleration would move a vertex by more than a tenth of
+        the mean edge in Newmark's first predictor (a start far from equilibrium, e.g. flat with a curved rest
+        shape: the stiff membrane's transient is then damped by a backward Euler first step)."""
+        elastic = (a0 - self.gravity) * self.free[:, None]
+        return self.integrator == "NEWMARK" and self.c_x * h * h * float(np.abs(elastic).max(initial=0.0)) > 0.1 * self.mean_edge
+
+    def _contact_potential(self, x0, guess):
+        return build_contact_potential(
+            x0, guess, self.free, self.masses, self.dt, 1.0, ground_height=self.ground_height,
+            colliders=self.colliders, sheet_thickness=self.collision_thickness, friction=self.friction,
+            stiffness_ratio=self.contact_stiffness, band_fraction=0.1, band_floor=1e-4 * self.mean_edge,
+            friction_velocity=self.friction_velocity)
 
     def _accelerations(self, x, v, external):
         a = self._forces(x, v, external) / self.masses[:, None]
@@ -386,22 +450,52 @@ class ShellSimulation:
         else:
             guess = x_hat + self.c_x * h * h * a0
             guess[self.pinned_index] = pin_now
-            res = self.solver.solve(x_hat, v_hat, guess, v_pinned, external)
-            x, v, a = res.x, res.v, res.a
-            iterations, refac, converged = res.iterations, res.refactorisations, res.converged
+            contact = None
+            if self.implicit_contact and (self.ground_height is not None or colliders is not None):
+                contact = self._contact_potential(x0, guess)
+            damped = contact is not None or (self.stats["steps"] == 0 and self._stiff_start(a0, h))
+            iterations = refac = 0
+            if not damped:
+                res = self.solver.solve(x_hat, v_hat, guess, v_pinned, external)
+                iterations, refac = res.iterations, res.refactorisations
+                damped = (not res.converged and self.damped_solver is not self.solver
+                          and self._residual_displacement(res, x_hat, external) > self.retry_tol * self.length_scale)
+            if damped:  # backward Euler: contact, a stiff start, or a Newmark step that did not converge
+                x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
+                guess = x0 + h * v0
+                guess[self.pinned_index] = pin_now
+                if contact is not None:
+                    contact = self._contact_potential(x0, guess)
+                res = self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external, contact=contact)
+                iterations, refac = iterations + res.iterations, refac + res.refactorisations
+                self.stats["backward_euler_steps"] += int(self.damped_solver is not self.solver)
+            x, v, a, converged = res.x, res.v, res.a, res.converged
+            if contact is not None and np.isfinite(x).all():
+                on_ground, on_colliders = contact.filter_response(x, v, a)
+                self.stats["ground_contacts"] += on_ground
+                self.stats["collisions_resolved"] += on_colliders
+                self.stats["contacts_in_solve"] += on_ground + on_colliders
         if not (np.isfinite(x).all() and np.isfinite(v).all()):
             raise ShellSimulationError(
                 f"the shell simulation became unstable at t = {t1:.4g} s (NaN or infinite positions); "
                 + ("the explicit integrator needs a smaller step: use more substeps or NEWMARK"
                    if self.integrator == "EXPLICIT" else "try more substeps, more damping or a stiffer membrane"))
-        # contact
+        # contact by projection: every contact with the explicit integrator; with an implicit one only the
+        # rare vertex that still ends inside the clearance (counted in stats['contact_fallbacks'])
         movable = self.free
+        projected = self.solver is None or not self.implicit_contact
+        # the fallback only catches vertices behind the collider surface itself (the penalty of the next
+        # step pushes one that merely ended inside the clearance back out, without an energy kick)
+        gap = self.collision_thickness if projected else 0.0
         if self.ground_height is not None:
-            c = ground_contacts(x, movable, self.ground_height, self.collision_thickness, self.friction)
-            self.stats["ground_contacts"] += apply_contact_response(x0, x, v, a, c, h)
+            c = ground_contacts(x, movable, self.ground_height, gap, self.friction)
+            k = apply_contact_response(x0, x, v, a, c, h)
+            self.stats["ground_contacts" if projected else "contact_fallbacks"] += k
         if colliders is not None:
-            c = colliders.contacts(x0, x, movable, self.collision_thickness, h, self.friction)
-            self.stats["collisions_resolved"] += apply_contact_response(x0, x, v, a, c, h)
+            c = colliders.contacts(x0, x, movable, gap if projected else -float(colliders.thickness.min()), h,
+                                   self.friction)
+            k = apply_contact_response(x0, x, v, a, c, h)
+            self.stats["collisions_resolved" if projected else "contact_fallbacks"] += k
         if self.self_collision is not None:
             self.stats["self_collisions_resolved"] += self.self_collision.resolve(x0, x, v)
         # plasticity

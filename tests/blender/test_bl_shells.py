@@ -211,10 +211,6 @@ def test_flag_moves_downwind(scene):
     assert np.abs(_key(obj, 4)[free, 2] - v[free, 2]).max() < 0.1  # it turns about the pole, it does not fly off
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect (issue 6, open): contact is resolved after each implicit step by projecting vertices, which "
-    "stretches the stiff cotton membrane and injects energy; the default drape is thrown off the sphere "
-    "(also with the exact Jacobian or backward Euler). Needs contact inside the implicit solve."))
 def test_sheet_on_a_collision_sphere_ends_outside_it(scene):
     scene.frame_start, scene.frame_end = 1, 30
     bpy.ops.mesh.primitive_uv_sphere_add(radius=0.3, location=(0, 0, 0), segments=24, ring_count=12)
@@ -252,9 +248,6 @@ def test_animated_collider_is_followed(scene):
     scene.use_gravity = True
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect (issue 6, open): a flat start with a curved rest key never converges Newton at 2 substeps "
-    "(every step unconverged, the sheet crumples) while an explicit 400-substep run curls correctly."))
 def test_rest_shape_key_makes_a_shell(scene):
     """Rest = a curved shape key, start = the flat Basis, no gravity: the sheet springs toward its rest shape.
 

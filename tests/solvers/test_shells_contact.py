@@ -1,12 +1,15 @@
 """Shell contact (course notes ch. 5 §6.1): closest points, ground, collider meshes (static, animated,
-open), Coulomb friction on a slope, self-collision."""
+open), Coulomb friction on a slope, self-collision; the contact energies of the implicit solve
+(point–triangle distance, penalty, friction potential: finite-difference checks) and their dynamics
+(a sheet dropped on a sphere settles outside it without gaining energy, a cloth at rest stays)."""
 
 import numpy as np
 import pytest
 
 from mesh_factory import grid_disk, icosphere
-from solvers.shells import ShellMaterial
-from solvers.shells.contact import ShellColliders, closest_points_barycentric, subdivide_large_triangles
+from solvers.shells import MATERIAL_PRESETS, ShellMaterial
+from solvers.shells.contact import (ShellColliders, build_contact_potential, closest_points_barycentric,
+                                    contact_penalty, point_triangle_distance, subdivide_large_triangles)
 from solvers.shells.simulation import ShellInputError, ShellSimulation
 
 SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
@@ -185,3 +188,167 @@ def test_collider_input_is_checked():
         ShellColliders(np.eye(3), [[0, 1, 5]])
     with pytest.raises(ValueError):
         ShellColliders(np.eye(3), [[0, 1, 2]], thickness=-1.0)
+
+
+# --- contact energies of the implicit solve -------------------------------------------------------------
+
+def _fd_columns(fun, x, eps):
+    """Central differences of ``fun`` (vector valued) along every coordinate of ``x`` ``(K, 3)``: ``(K, ..., 3)``."""
+    cols = []
+    for j in range(3):
+        dx = np.zeros_like(x)
+        dx[:, j] = eps
+        cols.append((fun(x + dx) - fun(x - dx)) / (2 * eps))
+    return np.stack(cols, axis=-1)
+
+
+def test_point_triangle_distance_gradient_and_hessian_match_finite_differences():
+    rng = np.random.default_rng(3)
+    K = 3000
+    a, b, c = (rng.standard_normal((K, 3)) for _ in range(3))
+    p = 1.5 * rng.standard_normal((K, 3))
+    d, n, w, H = point_triangle_distance(p, a, b, c, with_hessian=True)
+    q = w[:, :1] * a + w[:, 1:2] * b + w[:, 2:] * c
+    assert np.allclose(np.abs(d), np.linalg.norm(p - q, axis=1), atol=1e-12)
+    N = np.cross(b - a, c - a)
+    assert np.all(np.sign(d) * np.sign(np.einsum("ij,ij->i", p - q, N)) >= 0)  # signed by the plane side
+    # away from the Voronoi-region boundaries (where ∇²d jumps) and from the plane beside the triangle
+    eps = 1e-6
+    same = np.ones(K, bool)
+    for j in range(3):
+        for sgn in (1, -1):
+            dp = np.zeros(3)
+            dp[j] = sgn * 3 * eps
+            w2 = point_triangle_distance(p + dp, a, b, c)[2]
+            same &= np.all((w2 > 0) == (w > 0), axis=1)
+    same &= np.abs(d) > 1e-3
+    g_fd = _fd_columns(lambda y: point_triangle_distance(y, a, b, c)[0], p, eps)
+    H_fd = _fd_columns(lambda y: point_triangle_distance(y, a, b, c)[1], p, eps)
+    assert same.sum() > 0.95 * K
+    assert np.abs(g_fd - n)[same].max() < 1e-6
+    rel = np.abs(H_fd - H)[same].max(axis=(1, 2)) / np.maximum(np.abs(H[same]).max(axis=(1, 2)), 1.0)
+    assert rel.max() < 1e-5
+    # the distance is convex in front of the triangle and linear over its interior
+    front = same & (d > 0)
+    assert np.linalg.eigvalsh(H[front]).min() > -1e-12
+    interior = (w > 0).all(axis=1)
+    assert np.abs(H[interior]).max() == 0.0
+
+
+def test_contact_penalty_is_c2_and_its_derivatives_match():
+    kappa, width = 3.0, 0.01
+    g = np.linspace(-0.02, 0.05, 7001)
+    psi, d1, d2 = contact_penalty(g, kappa, width)
+    h = g[1] - g[0]
+    assert np.allclose(np.gradient(psi, h)[1:-1], d1[1:-1], atol=2e-4 * kappa * width)
+    assert np.allclose(np.gradient(d1, h)[1:-1], d2[1:-1], atol=2e-2 * kappa)
+    assert np.all(psi[g <= 0] == 0) and np.all(d2 >= 0)
+    at = contact_penalty(np.array([width - 1e-12, width + 1e-12]), kappa, width)
+    for values in at:
+        assert values[0] == pytest.approx(values[1], rel=1e-9, abs=1e-12)
+    assert contact_penalty(np.array([0.1]), kappa, width)[1][0] == pytest.approx(kappa * (0.1 - width / 2))
+
+
+def _sphere_contact(friction=0.3, seed=5):
+    sv, sf = icosphere(3, 0.3)
+    col = ShellColliders(sv, sf, thickness=0.02)
+    rng = np.random.default_rng(seed)
+    x0 = rng.standard_normal((400, 3))
+    x0 /= np.linalg.norm(x0, axis=1)[:, None]
+    x0 = 0.335 * x0[x0[:, 2] > 0.2]
+    masses = np.full(len(x0), 1e-3)
+    cp = build_contact_potential(x0, 0.99 * x0, np.ones(len(x0), bool), masses, 1 / 48, 0.25, colliders=col,
+                                 sheet_thickness=0.005, friction=friction, ground_height=0.1)
+    return cp, x0, rng
+
+
+@pytest.mark.parametrize("part", ["normal", "friction"])
+def test_contact_potential_gradient_and_hessian_match_finite_differences(part):
+    """Penalty (exact Hessian) and the lagged friction potential (both regimes: slips of 1e-5 m are static,
+    1e-2 m kinetic, against a smoothing length of 4e-3 m/s × h = 8e-5 m) on a sphere collider plus the ground."""
+    cp, x0, rng = _sphere_contact()
+    assert len(cp) > 50 and cp.n_ground > 0
+    cp.update_normal_forces(0.985 * x0)
+    assert cp.has_friction()
+    if part == "normal":
+        eg = cp.normal_energy_gradient
+
+        def hess(y):
+            return cp.normal_hessian(y, exact=True)
+    else:
+        eg, hess = cp.friction_energy_gradient, cp.friction_hessian
+    for scale in (1e-5, 1e-2):
+        x = x0 + scale * rng.standard_normal(x0.shape)
+        E, g = eg(x)
+        H = hess(x).toarray()
+        assert E > 0
+        eps = 1e-8
+        ids = cp.vertices[:40]
+        g_fd, H_fd = np.zeros((len(ids), 3)), np.zeros((3 * len(x), 3 * len(ids)))
+        for k, i in enumerate(ids):
+            for j in range(3):
+                xp, xm = x.copy(), x.copy()
+                xp[i, j] += eps
+                xm[i, j] -= eps
+                Ep, gp = eg(xp)
+                Em, gm = eg(xm)
+                g_fd[k, j] = (Ep - Em) / (2 * eps)
+                H_fd[:, 3 * k + j] = (gp - gm).ravel() / (2 * eps)
+        assert np.abs(g_fd - g[ids]).max() <= 1e-6 * np.abs(g).max()
+        cols = (3 * ids[:, None] + np.arange(3)).ravel()
+        assert np.abs(H_fd - H[:, cols]).max() <= 1e-5 * np.abs(H).max()
+        # the Jacobian's part is symmetric positive semidefinite
+        Hs = cp.hessian(x).toarray()
+        assert np.allclose(Hs, Hs.T) and np.linalg.eigvalsh(Hs).min() > -1e-9 * np.abs(Hs).max()
+
+
+def test_friction_force_never_exceeds_mu_times_the_normal_force():
+    cp, x0, rng = _sphere_contact(friction=0.4)
+    cp.update_normal_forces(0.985 * x0)
+    x = x0 + 0.05 * rng.standard_normal(x0.shape)
+    _, g = cp.friction_energy_gradient(x)
+    bound = np.zeros(len(x0))
+    np.add.at(bound, cp.vertices, 0.4 * cp.normal_force)
+    assert np.all(np.linalg.norm(g, axis=1) <= bound * (1 + 1e-12) + 1e-300)
+
+
+def _total_energy(sim):
+    return sim.kinetic_energy() + sim.potential_energy()
+
+
+def test_cotton_dropped_on_a_sphere_settles_outside_it_without_gaining_energy():
+    """The default material (cotton, stiff membrane) and integrator (Newmark) with contact inside the step:
+    no vertex closer than the collider's outer thickness, total energy (kinetic + elastic − gravity work)
+    never rises by more than round-off from frame to frame after the impact, the sheet comes to rest on top."""
+    sv, sf = icosphere(2, 0.3)
+    colliders = ShellColliders(sv, sf, thickness=0.02)
+    v, f = sheet(8, 0.9, z=0.45, centre=True)
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=colliders, collision_thickness=0.005,
+                          friction=0.3, air_damping=0.1, frame_dt=1 / 24, substeps=2)
+    energies, radii = [_total_energy(sim)], []
+    for _ in range(24):
+        x = sim.step()
+        energies.append(_total_energy(sim))
+        radii.append(np.linalg.norm(x, axis=1).min())
+    energies = np.array(energies)
+    inscribed = 0.3 * np.cos(0.2)  # flat faces inside the circumsphere
+    assert min(radii) >= inscribed + 0.02  # outside the collider's thickness
+    assert np.all(np.diff(energies) <= 1e-6 * energies[0])  # never gains energy (falls, lands, settles)
+    assert sim.kinetic_energy() < 1e-3 * energies[0]
+    assert sim.stats["contacts_in_solve"] > 0 and sim.stats["contact_fallbacks"] == 0
+    centre = np.argmin(np.linalg.norm(v[:, :2], axis=1))
+    assert 0.3 < sim.x[centre, 2] < 0.3 + 0.03 + 0.01  # resting on top, at the clearance
+    assert sim.x[:, 2].min() < 0.15  # the rest hangs down
+
+
+def test_cloth_at_rest_on_the_ground_stays_there():
+    v, f = sheet(8, 0.5, z=0.0)
+    level = 0.005 * 1.1  # clearance plus the penalty band: where the solver rests a sheet
+    x0 = v + [0.0, 0.0, level]
+    sim = ShellSimulation(x0, f, material=MATERIAL_PRESETS["COTTON"], ground_height=0.0, collision_thickness=0.005,
+                          friction=0.3, frame_dt=1 / 24, substeps=2)
+    for _ in range(24):
+        sim.step()
+    assert np.abs(sim.x - x0).max() < 1e-4
+    assert np.abs(sim.v).max() < 1e-3
+    assert sim.stats["contact_fallbacks"] == 0
