@@ -100,7 +100,7 @@ def icosphere(radius, centre, level=2):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=48)
-    ap.add_argument("--target", type=int, default=32000)
+    ap.add_argument("--target", type=int, default=34000)  # the mesher gives ~94 %: 31.9K tets
     ap.add_argument("--solver", default="direct", choices=["direct", "cg"])
     args = ap.parse_args()
 

@@ -34,9 +34,12 @@ Two scenes, each baked by both solvers:
   vortex core without changing ``Σ|ω|`` much (circulation is conserved while
   the core widens), so the enstrophy ``Σ|ω|² ΔV`` and the kinetic energy
   ``½ Σ|u|² ΔV`` ratios over the same frames are reported too — those are what
-  numerical viscosity removes. Every series goes to
-  ``out/smoke_vs_mantaflow_vorticity.csv`` (and a PNG plot when matplotlib is
-  installed).
+  numerical viscosity removes; ``energy_all`` is the kinetic energy over every cell,
+  and ours also reports its own discrete energy ``½ Σ ⋆2 U²`` (the interior-cell
+  measures move when the flow moves between the walls and the interior). Every series goes to
+  ``out/smoke_vs_mantaflow_vorticity.csv``, the plot (∫|ω| solid, kinetic energy
+  dashed, both relative to frame 7) to ``out/smoke_vs_mantaflow_vorticity.svg``
+  (and a PNG when matplotlib is installed; docs/images/ holds a copy of the SVG).
 
 Mantaflow in the ``bpy`` wheel needs ``/work/shared/tools/manta_bpy_fix.py``
 (its types are built before their base classes are registered; see that
@@ -107,8 +110,8 @@ def flow_measures(vel, dx, margin=2):
     """Integrals over the cells ≥ ``margin`` from the walls of a cell-centred ``vel`` ``(nz, ny, nx, 3)``.
 
     ω = curl u by central differences; returns ``{'vorticity': Σ|ω| dx³,
-    'enstrophy': Σ|ω|² dx³, 'energy': ½ Σ|u|² dx³}`` (in ``vel``'s units; only
-    ratios are compared).
+    'enstrophy': Σ|ω|² dx³, 'energy': ½ Σ|u|² dx³, 'energy_all': the same over every
+    cell}`` (in ``vel``'s units; only ratios are compared).
     """
     u, v, w = vel[..., 0], vel[..., 1], vel[..., 2]
     d = lambda f, axis: np.gradient(f, dx, axis=axis)  # noqa: E731  (axis 0 = z, 1 = y, 2 = x)
@@ -118,7 +121,8 @@ def flow_measures(vel, dx, margin=2):
     m = (slice(margin, -margin),) * 3
     mag2 = (wx**2 + wy**2 + wz**2)[m]
     return {"vorticity": float(np.sqrt(mag2).sum() * dx**3), "enstrophy": float(mag2.sum() * dx**3),
-            "energy": float(0.5 * (vel[m] ** 2).sum() * dx**3)}
+            "energy": float(0.5 * (vel[m] ** 2).sum() * dx**3),
+            "energy_all": float(0.5 * (vel**2).sum() * dx**3)}
 
 
 def cell_centres(dims):
@@ -236,7 +240,7 @@ def ours(scene, frames, cells, dims=None):
         emitter = Emitter(*cylinder(0.15, 0.06, (0.0, 0.0, 0.3)), rate=1.0, temperature=0.0, velocity=(0.0, 0.0, 1.0))
         sim = SmokeSimulation(tm, emitters=[emitter], buoyancy_density=0.0, buoyancy_temperature=0.0,
                               frame_dt=1.0 / FPS, substeps=1)
-    step_seconds, z, cfl = [], [], []
+    step_seconds, z, cfl, star2_energy = [], [], [], []
     if dims is not None:
         centres, dx = cell_centres(dims)
         pts = centres.reshape(-1, 3)
@@ -247,18 +251,63 @@ def ours(scene, frames, cells, dims=None):
         t = time.perf_counter()
         sim.step()
         step_seconds.append(time.perf_counter() - t)
+        star2_energy.append(sim.fluid.kinetic_energy())
         cfl.append(float(sim.stats.get("cfl", np.nan)))
         if dims is not None:
             vel = sim.fluid.velocity_at(pts).reshape(centres.shape)
             z.append(flow_measures(vel, dx))
     return {"tets": int(len(tm.tets)), "tet_mesh_seconds": mesh_seconds, "step_seconds": step_seconds,
-            "vorticity": z, "max_cfl": float(np.nanmax(cfl)) if cfl else None}
+            "vorticity": z, "max_cfl": float(np.nanmax(cfl)) if cfl else None, "star2_energy": star2_energy}
 
 
 def manta_measures(cache, frames):
     """:func:`flow_measures` of Mantaflow's cached velocity per frame 2 … ``frames`` (grid units: dx = 1)."""
     return [flow_measures(mac_to_centres(read_uni(Path(cache, "data", f"vel_{f:04d}.uni"))[1]), 1.0)
             for f in range(2, frames + 1)]
+
+
+def write_svg_plot(path, frames, solid, dashed, title="", marker=None, width=640, height=360):
+    """A line plot as SVG text (no matplotlib in the project's environment): ``solid`` and
+    ``dashed`` map labels to series ``(len(frames),)``; y from 0 to the largest finite value."""
+    colours = ["#1f77b4", "#d62728"]
+    left, right, top, bottom = 60, 20, 30, 45
+    allv = np.concatenate([np.asarray(v, float) for v in list(solid.values()) + list(dashed.values())])
+    allv = allv[np.isfinite(allv)]
+    ymax = float(np.ceil(max(1.3 * allv.max(), 1.0) * 5) / 5)  # headroom for the legend
+    x0, x1 = min(frames), max(frames)
+    X = lambda f: left + (f - x0) / max(x1 - x0, 1) * (width - left - right)  # noqa: E731
+    Y = lambda v: top + (1 - v / ymax) * (height - top - bottom)  # noqa: E731
+    el = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" font-family="sans-serif" '
+          f'font-size="12"><rect width="100%" height="100%" fill="white"/>',
+          f'<text x="{width / 2}" y="18" text-anchor="middle">{title}</text>']
+    for k in range(6):
+        v = ymax * k / 5
+        el.append(f'<line x1="{left}" x2="{width - right}" y1="{Y(v):.1f}" y2="{Y(v):.1f}" stroke="#ddd"/>'
+                  f'<text x="{left - 6}" y="{Y(v) + 4:.1f}" text-anchor="end">{v:.2f}</text>')
+    for f in range(x0, x1 + 1):
+        if f % 8 == 0 or f == x0:
+            el.append(f'<text x="{X(f):.1f}" y="{height - bottom + 16}" text-anchor="middle">{f}</text>')
+    el.append(f'<text x="{width / 2}" y="{height - 8}" text-anchor="middle">frame (24 fps)</text>')
+    el.append(f'<text x="14" y="{height / 2}" text-anchor="middle" transform="rotate(-90 14 {height / 2})">'
+              f'ratio to frame {marker}</text>')
+    if marker is not None:
+        el.append(f'<line x1="{X(marker):.1f}" x2="{X(marker):.1f}" y1="{top}" y2="{height - bottom}" stroke="grey"/>')
+    el.append(f'<line x1="{left}" x2="{left}" y1="{top}" y2="{height - bottom}" stroke="black"/>'
+              f'<line x1="{left}" x2="{width - right}" y1="{height - bottom}" y2="{height - bottom}" stroke="black"/>')
+    ly = top + 14
+    for dash, series in (("", solid), ("6,4", dashed)):
+        for (label, vals), col in zip(series.items(), colours):
+            pts = " ".join(f"{X(f):.1f},{Y(v):.1f}" for f, v in zip(frames, vals) if np.isfinite(v))
+            el.append(f'<polyline fill="none" stroke="{col}" stroke-width="2" stroke-dasharray="{dash}" points="{pts}"/>')
+            el.append(f'<line x1="{width - right - 200}" x2="{width - right - 175}" y1="{ly - 4}" y2="{ly - 4}" '
+                      f'stroke="{col}" stroke-width="2" stroke-dasharray="{dash}"/>'
+                      f'<text x="{width - right - 170}" y="{ly}">{label} (∫|ω|)</text>' if not dash else
+                      f'<line x1="{width - right - 200}" x2="{width - right - 175}" y1="{ly - 4}" y2="{ly - 4}" '
+                      f'stroke="{col}" stroke-width="2" stroke-dasharray="{dash}"/>'
+                      f'<text x="{width - right - 170}" y="{ly}">{label}</text>')
+            ly += 16
+    el.append("</svg>")
+    Path(path).write_text("\n".join(el))
 
 
 def main():
@@ -296,13 +345,14 @@ def main():
             a, b = series[i0][key], series[-1][key]
             return b / a if a > 0 and np.isfinite(b) else float("nan")
 
-        keys = ("vorticity", "enstrophy", "energy")
+        keys = ("vorticity", "enstrophy", "energy", "energy_all")
         kept_ours = {k: kept(o_series, k) for k in keys}
         kept_manta = {k: kept(m_series, k) for k in keys}
         for k in keys:
             print(f"ring: {k} after the puff (frame 7) → frame {args.ring_frames}: ours ×{kept_ours[k]:.3g}, "
                   f"Mantaflow ×{kept_manta[k]:.3g}", flush=True)
-        print(f"ring: ours max CFL {o_ring['max_cfl']:.3g}", flush=True)
+        print(f"ring: ours max CFL {o_ring['max_cfl']:.3g}; ours ½Σ⋆2U² frame 7 → {args.ring_frames}: "
+              f"×{o_ring['star2_energy'][-1] / o_ring['star2_energy'][i0]:.3g}", flush=True)
         z_ours = [x["vorticity"] for x in o_series]
         z_manta = [x["vorticity"] for x in m_series]
         out = ROOT / "out"
@@ -312,6 +362,13 @@ def main():
             f.write("frame," + ",".join(f"{who}_{k}" for who in ("ours", "mantaflow") for k in keys) + "\n")
             for fr, a, b in zip(frames, o_series, m_series):
                 f.write(f"{fr}," + ",".join(f"{x[k]:.6g}" for x in (a, b) for k in keys) + "\n")
+        write_svg_plot(out / "smoke_vs_mantaflow_vorticity.svg", frames,
+                       {"ours (simplicial, ν = 0)": np.array(z_ours) / z_ours[i0],
+                        "Mantaflow": np.array(z_manta) / z_manta[i0]},
+                       {"ours: enstrophy": np.array([x["enstrophy"] for x in o_series]) / o_series[i0]["enstrophy"],
+                        "Mantaflow: enstrophy": np.array([x["enstrophy"] for x in m_series]) / m_series[i0]["enstrophy"]},
+                       title=f"vortex-ring puff, {cells} cells / {o_ring['tets']} tets: kept after frame {PUFF_FRAMES + 1}",
+                       marker=PUFF_FRAMES + 1)
         try:
             import matplotlib
 
@@ -336,6 +393,9 @@ def main():
                   "enstrophy_kept_ours": round(kept_ours["enstrophy"], 4),
                   "enstrophy_kept_mantaflow": round(kept_manta["enstrophy"], 4),
                   "energy_kept_ours": round(kept_ours["energy"], 4), "energy_kept_mantaflow": round(kept_manta["energy"], 4),
+                  "energy_all_cells_kept_ours": round(kept_ours["energy_all"], 4),
+                  "energy_all_cells_kept_mantaflow": round(kept_manta["energy_all"], 4),
+                  "ours_star2_energy_kept": round(o_ring["star2_energy"][-1] / o_ring["star2_energy"][i0], 4),
                   "ours_ring_max_cfl": o_ring["max_cfl"],
                   "tet_mesh_seconds": round(o["tet_mesh_seconds"], 2), "frames": args.frames,
                   "ring_frames": args.ring_frames, "load_average": round(os.getloadavg()[0], 2)}

@@ -24,6 +24,13 @@ with ``C = d1ᵀ ⋆2`` — ch. 9 §3.3). One step of length ``h`` (Fig. 6):
    (the sign is tested);
 4. **fluxes from vorticity** — ``L Φ = Ω`` (App. B eq. (8)) on the interior
    edges, ``U = d1 Φ`` (+ the harmonic part, below). ``L`` is factorised once.
+   Every ``Ω`` of an inviscid step is a sum over dual loops, ``Ω = d1ᵀ g``; for those
+   ``d1Φ`` is the ``⋆2``-orthogonal projection of ``⋆2⁻¹g`` onto ``range(d1)``, which
+   :meth:`VolumeFluid._loop_fluxes` computes from the complementary Hodge parts with
+   the (7× sparser) tet Laplacian ``d2⋆2⁻¹d2ᵀ`` — the same ``U`` to 1e-14, ``Φ`` is
+   then solved for only when asked (:attr:`VolumeFluid.Phi`). Measured on the 32K-tet
+   bunny: 0.013 s per projection instead of 0.07 s per solve with ``L`` (30M factor
+   non-zeros), CPU per frame 0.31 → 0.11 s with the smoke.
 
 Boundaries (§4.5): no-transfer walls — ``Φ = 0`` on boundary edges so every
 boundary face has ``U = 0``; the wall is free-slip (the tangential wall
@@ -85,7 +92,7 @@ loops through a reconstructed field that is not divergence-free (the P1 field ha
 ‖div u‖ ≈ 15 % of ‖∇u‖ here), with too little of Fig. 6's smoothing to damp it,
 not from the walls or the fallback tets. The limiter: after the advection (before
 forces) the energy ``½‖d1Φ‖²_⋆2`` of the vortical part may not exceed its value
-before the step; θ is raised just as far as needed (one extra Poisson solve when it
+before the step; θ is raised just as far as needed (one extra projection when it
 acts; the quadratic ``E(θ)`` is solved exactly, :meth:`VolumeFluid._limit_energy`),
 so the result is still a sum over dual loops (Kelvin holds) and only grid-scale
 smoothing is added. Measured: θ stays 0.03–0.08 on the puffs (KE non-increasing),
@@ -302,10 +309,14 @@ class Velocity:
 
     def __init__(self, vertex, offset, tet_vectors, tets):
         self.vertex, self.offset, self.tet_vectors, self.tets = vertex, offset, tet_vectors, tets
+        self._has_offset = bool(np.any(offset))
 
     def at(self, tet, lam):
         """Velocity ``(n, 3)`` at barycentric points ``(tet (n,), lam (n, 4))``."""
-        return np.einsum("nj,njd->nd", lam, self.vertex[self.tets[tet]]) + self.offset[tet]
+        u = np.einsum("nj,njd->nd", lam, self.vertex[self.tets[tet]])
+        if self._has_offset:
+            u += self.offset[tet]
+        return u
 
     def max_speed(self) -> float:
         """Largest speed of the field: at the vertices, plus the per-tet offsets when they are used."""
@@ -364,8 +375,10 @@ class VolumeFluid:
         ``"cg"`` (Jacobi-preconditioned CG warm-started from the last ``Φ``, stops at
         ``‖LΦ − Ω‖ <= cg_rtol·‖Ω‖``; ``U = d1Φ`` is divergence-free whatever the
         tolerance) or ``"auto"`` (direct up to 150K edges, CG above; on the 32K-tet bunny
-        one LU solve, 28M factor non-zeros, costs less than the ~125 Jacobi-CG iterations
-        a warm-started solve still needs).
+        one LU solve, 30M factor non-zeros, costs less than the ~125 Jacobi-CG iterations
+        a warm-started solve still needs). ``"direct"`` steps use the tet-Laplacian
+        projection (:meth:`_loop_fluxes`, factorised at set-up); the LU of ``L`` is built
+        on its first use (:attr:`Phi`, :meth:`fluxes_from_vorticity`, viscous steps).
 
     Attributes
     ----------
@@ -390,7 +403,7 @@ class VolumeFluid:
         self.energy_limiter = bool(energy_limiter)
         self.advection_blend = self.fig6_blend  # θ used by the last advect_vorticity (≥ fig6_blend)
         self.advection_scale = 1.0  # fallback factor of the last advect_vorticity (1 unless θ = 1 was not enough)
-        self._advected_phi = None
+        self._advected_flux = None
         if solver not in ("direct", "cg", "auto"):
             raise ValueError("solver must be 'direct', 'cg' or 'auto'")
         if solver == "auto":
@@ -418,6 +431,7 @@ class VolumeFluid:
         self.U = np.zeros(cx.n_triangles)
         self.Omega = np.zeros(cx.n_edges)
         self.Phi = np.zeros(len(self.interior_edges))
+        self._vortical = np.zeros(cx.n_triangles)  # d1Φ, the vortical part of U
         self.harmonic_coefficients = np.zeros(self.H.shape[1])
         self.inflow = None
         self._viscous = {}
@@ -447,6 +461,7 @@ class VolumeFluid:
         self.field = FluxVelocityField(cx)
         self._dual_lam = self.locator.barycentric(self.dual_points, np.arange(len(cx.tets)))
         self._rest_circulation = self._rest_circulation_matrix()
+        self._force_circulation_box = [None]  # (F_int, 3q) forces → dual-edge circulations, built on first use
         self._build_laplacian()
         self._harmonic_setup()
 
@@ -505,13 +520,44 @@ class VolumeFluid:
         self._inv_order = np.empty_like(self._order)
         self._inv_order[self._order] = np.arange(len(self._order))
         t = time.perf_counter()
+        self._L_factor_box = [None]  # LU of L, built on the first solve that needs it (see _factor);
+        # a list so that every VolumeFluid sharing the cached operators shares it
         if self.solver == "direct":
-            Lp = self.L[self._order][:, self._order]
-            self._factor = SymmetricFactor(Lp)
+            self._build_projection()
         else:
-            self._factor = None
             self._jacobi_diag = 1.0 / self.L.diagonal()
         self.factor_seconds = time.perf_counter() - t
+
+    @property
+    def _factor(self):
+        """The one-time LU of ``L`` (nested-dissection order), built on first use (``solver="direct"``)."""
+        box = self._L_factor_box
+        if box[0] is None and self.solver == "direct":
+            t = time.perf_counter()
+            box[0] = SymmetricFactor(self.L[self._order][:, self._order])
+            self.factor_seconds += time.perf_counter() - t
+        return box[0]
+
+    def _build_projection(self):
+        """Factor of the tet Laplacian ``K = d2 ⋆2⁻¹ d2ᵀ`` (interior faces; tet 0 pinned) for
+        :meth:`_loop_fluxes`: ``q`` unknowns with 5 non-zeros per row (bunny, 30K tets: 4M factor
+        non-zeros, 0.4 s) instead of ``L``'s 32K edge unknowns (30M non-zeros). ``K``'s kernel is
+        the constants on each connected component of the tet adjacency: the first tet of each
+        component is pinned (``d2 w`` sums to zero over every component)."""
+        from scipy.sparse.csgraph import connected_components
+
+        fi = self.interior_faces
+        d2i = self.d2[:, fi].tocsr()
+        K = (d2i @ sp.diags(1.0 / self.star2[fi]) @ d2i.T).tocsr()
+        _, comp = connected_components(K, directed=False)
+        first = np.unique(comp, return_index=True)[1]
+        keep = np.setdiff1d(np.arange(K.shape[0]), first)
+        Kr = K[keep][:, keep].tocsr()
+        coo = Kr.tocoo()
+        order = nested_dissection_order((coo.row, coo.col), self.dual_points[keep])
+        self._proj_d2 = d2i
+        self._proj_keep = keep[order]  # unknown k of the factor is tet _proj_keep[k]
+        self._proj_factor = SymmetricFactor(Kr[order][:, order])
 
     def _harmonic_setup(self):
         cx = self.cx
@@ -527,12 +573,65 @@ class VolumeFluid:
         x, self.cg_iterations = _pcg(self.L, rhs, self._jacobi_diag, x0, self.cg_rtol)
         return x
 
+    @property
+    def Phi(self):
+        """``(E_int,)`` vector potential with ``L Φ = Ω`` on interior edges (App. B eq. (8)).
+
+        :meth:`step` finds ``U`` through :meth:`_loop_fluxes` without ``Φ``; it is then solved
+        for on first access (one solve with ``L``, same result to round-off)."""
+        if self._phi is None:
+            self._phi = self._solve_L(np.asarray(self.Omega, dtype=float)[self.interior_edges], None)
+        return self._phi
+
+    @Phi.setter
+    def Phi(self, value):
+        self._phi = value
+
+    def _loop_fluxes(self, g, project: bool = True):
+        """Vortical fluxes ``V = d1 Φ`` ``(F,)`` of the vorticity ``Ω = d1ᵀ g`` (interior edges) of
+        circulations ``g`` ``(F_int,)`` on the interior dual edges, with ``L Φ = Ω``.
+
+        Every ``Ω`` the step solves for (advected loops, the limiter's defect, ``h C F``) is such a
+        sum over dual loops, and then ``d1Φ`` is the ``⋆2``-orthogonal projection of ``w = ⋆2⁻¹g``
+        onto ``range(d1)`` (proof: ``d1 Dᵀ = 0`` for the gauge rows ``D`` — interior vertices and
+        obstacle sums — so ``DΩ = 0``, which forces the gauge term ``GΦ = 0``, hence
+        ``d1ᵀ⋆2 d1Φ = d1ᵀ⋆2 w``). With ``solver="direct"`` it is computed from the complementary
+        Hodge parts, ``V = w − ⋆2⁻¹d2ᵀφ − H Hᵀ⋆2w`` with the tet Laplacian ``d2⋆2⁻¹d2ᵀ φ = d2 w``:
+        one solve with a factor 7× smaller than ``L``'s (bunny: 4M non-zeros, 0.013 s instead of
+        0.07 s), equal to ``d1 L⁻¹Ω`` to 1e-14 relative (tested). ``project=False`` returns
+        ``w − H Hᵀ⋆2w`` before the gradient part is removed (``solver="direct"`` only), so that
+        :meth:`step` projects the force's part and refines the advected one in one solve.
+        Other solvers: ``V = d1 L⁻¹ d1ᵀ g``.
+        """
+        fi = self.interior_faces
+        if self.solver != "direct":
+            V = self.d1[:, self.interior_edges] @ self._solve_L(self.loop_matrix @ g, self._phi)
+            return V
+        w = np.zeros(self.cx.n_triangles)
+        w[fi] = g / self.star2[fi]
+        if self.H.shape[1]:
+            w -= self.H @ (self.H.T @ (self.star2 * w))
+        return self._remove_divergence(w) if project else w
+
+    def _remove_divergence(self, w):
+        """``w − ⋆2⁻¹d2ᵀφ`` with ``d2⋆2⁻¹d2ᵀφ = d2 w`` (interior faces): the divergence-free part
+        (``solver="direct"`` only). Applied to an already divergence-free ``V`` it removes the
+        round-off divergence of the solve (one step of iterative refinement)."""
+        fi = self.interior_faces
+        d2, keep = self._proj_d2, self._proj_keep
+        phi = np.zeros(d2.shape[0])
+        phi[keep] = self._proj_factor.solve((d2 @ w[fi])[keep])
+        out = w.copy()
+        out[fi] -= (d2.T @ phi) / self.star2[fi]
+        return out
+
     # ------------------------------------------------------------- state io
     def fluxes_from_vorticity(self, Omega):
         """``U = d1 Φ + H c`` with ``L Φ = Ω`` on interior edges (App. B); returns ``U`` ``(F,)``."""
         rhs = np.asarray(Omega, dtype=float)[self.interior_edges]
-        self.Phi = self._solve_L(rhs, self.Phi)
+        self.Phi = self._solve_L(rhs, self._phi)
         U = self.d1[:, self.interior_edges] @ self.Phi
+        self._vortical = U.copy()
         if self.H.shape[1]:
             U = U + self.H @ self.harmonic_coefficients
         if self.inflow is not None:
@@ -654,12 +753,14 @@ class VolumeFluid:
             lam0 = loc.barycentric(points, tets)
         v1 = vel.at(tets, lam0)
         mid = points - 0.5 * h * v1
-        tm, lm, _ = loc.locate(mid, tets)
-        mid = loc.point_positions(tm, lm)
+        tm, lm, ins = loc.locate(mid, tets)
         v2 = vel.at(tm, lm)
         back = points - h * v2
-        tb, lb, _ = loc.locate(back, tm)
-        return loc.point_positions(tb, lb), tb, lb
+        tb, lb, ins = loc.locate(back, tm)
+        out = ~ins  # points clamped to the wall: their position is the clamped one
+        if out.any():
+            back[out] = loc.point_positions(tb[out], lb[out])
+        return back, tb, lb
 
     def dual_edge_circulations(self, positions, velocities):
         """Trapezoid circulation ``½(v_a + v_b)·(x_b − x_a)`` ``(F_int,)`` along every interior dual edge."""
@@ -691,43 +792,39 @@ class VolumeFluid:
             defect = (self.star2 * self.U)[self.interior_faces] - g0
             theta = self.fig6_blend
             g = g + (1.0 - theta) * defect
-        om = self.loop_matrix @ g
         self.advection_blend, self.advection_scale = theta, 1.0
         if self.energy_limiter:
-            om = self._limit_energy(om, None if defect is None else self.loop_matrix @ defect, theta)
+            g = self._limit_energy(g, defect, theta)
+        self._advected_circulation = g
         Om = np.zeros(self.cx.n_edges)
-        Om[self.interior_edges] = om
+        Om[self.interior_edges] = self.loop_matrix @ g
         return Om
 
-    def _vortical_fluxes(self, omega_interior):
-        """``(Φ, d1Φ)`` with ``LΦ = Ω`` on interior edges (no harmonic / inflow part)."""
-        phi = self._solve_L(omega_interior, self.Phi)
-        return phi, self.d1[:, self.interior_edges] @ phi
-
-    def _limit_energy(self, om, defect_loops, theta0):
+    def _limit_energy(self, g, defect, theta0):
         """Energy limiter of the advection step (measured need: see the module docstring).
 
-        ``om`` ``(E_int,)`` is the advected vorticity with blend ``θ0``; ``defect_loops``
-        ``= d1ᵀ(⋆2U − g(c))`` (``None`` in ``"fig6"`` mode), so the vorticity with blend ``θ``
-        is ``om − (θ − θ0)·defect_loops`` and its vortical fluxes ``V(θ) = V0 − (θ − θ0)·VΔ``
-        (``L`` is linear). With ``E(θ) = ½‖V(θ)‖²_⋆2`` and ``E_before = ½‖d1Φ‖²_⋆2`` of the
-        current state, the smallest ``θ ∈ [θ0, 1]`` with ``E(θ) <= E_before`` is taken (a root
-        of the quadratic); if even ``θ = 1`` (Fig. 6) gains energy, the vorticity is scaled
-        by ``sqrt(E_before / E(1))``. The harmonic / inflow parts are ``⋆2``-orthogonal to
-        ``d1Φ`` and not touched. Returns the limited ``om``; sets ``advection_blend`` and
-        ``advection_scale``.
+        ``g`` ``(F_int,)`` are the dual-edge circulations of the advected loops with blend ``θ0``
+        (``Ω = d1ᵀ g``); ``defect`` ``= ⋆2U − g(c)`` (``None`` in ``"fig6"`` mode), so the
+        circulations with blend ``θ`` are ``g − (θ − θ0)·defect`` and their vortical fluxes
+        ``V(θ) = V0 − (θ − θ0)·VΔ`` (``L`` is linear; :meth:`_loop_fluxes`). With
+        ``E(θ) = ½‖V(θ)‖²_⋆2`` and ``E_before = ½‖d1Φ‖²_⋆2`` of the current state, the smallest
+        ``θ ∈ [θ0, 1]`` with ``E(θ) <= E_before`` is taken (a root of the quadratic); if even
+        ``θ = 1`` (Fig. 6) gains energy, the circulations are scaled by ``sqrt(E_before / E(1))``.
+        The harmonic / inflow parts are ``⋆2``-orthogonal to ``d1Φ`` and not touched. Returns
+        the limited ``g``; sets ``advection_blend``, ``advection_scale`` and ``_advected_flux``
+        (``V`` of the returned ``g``, which :meth:`step` reuses).
         """
         s2 = self.star2
-        v_before = self.d1[:, self.interior_edges] @ self.Phi
+        v_before = self._vortical
         e_before = 0.5 * float(v_before @ (s2 * v_before))
-        phi0, v0 = self._vortical_fluxes(om)
+        v0 = self._loop_fluxes(g)
         e0 = 0.5 * float(v0 @ (s2 * v0))
         if e0 <= e_before * (1.0 + 1e-12):
-            self._advected_phi = phi0
-            return om
+            self._advected_flux = v0
+            return g
         theta = theta0
-        if defect_loops is not None and theta0 < 1.0:
-            phid, vd = self._vortical_fluxes(defect_loops)
+        if defect is not None and theta0 < 1.0:
+            vd = self._loop_fluxes(defect)
             # E(θ0 + t) = e0 − b t + ½ c t², t = θ − θ0 ∈ [0, 1 − θ0]
             b = float(v0 @ (s2 * vd))
             c = float(vd @ (s2 * vd))
@@ -738,20 +835,23 @@ class VolumeFluid:
                 t = min(max(t, 0.0), t_max)
             else:
                 t = t_max
-            om = om - t * defect_loops
+            g = g - t * defect
             theta = theta0 + t
-            # Φ is linear in Ω: Φ(θ) = Φ0 − t·Φ_Δ
-            phi0, v0 = phi0 - t * phid, v0 - t * vd
+            v0 = v0 - t * vd  # V is linear in g
             e0 = 0.5 * float(v0 @ (s2 * v0))
         scale = 1.0
         if e0 > e_before * (1.0 + 1e-9) and e0 > 0:
             scale = float(np.sqrt(e_before / e0))
-            om, phi0, v0 = scale * om, scale * phi0, scale * v0
+            g, v0 = scale * g, scale * v0
         self.advection_blend, self.advection_scale = float(theta), scale
-        self._advected_phi = phi0  # Φ of the returned Ω: step() reuses it (L is linear)
-        return om
+        self._advected_flux = v0
+        return g
 
     # ---------------------------------------------------------------- forces
+    @property
+    def _force_circulation(self):
+        return self._force_circulation_box[0]
+
     def force_fluxes(self, dual_forces):
         """Face fluxes ``F`` ``(F,)`` of a body force given per dual vertex ``(q, 3)`` (m/s²).
 
@@ -760,8 +860,16 @@ class VolumeFluid:
         around each dual loop; a constant or gradient force gives ``C F = 0``
         on interior edges to round-off. Boundary faces get 0 (no transfer).
         """
-        f = np.asarray(dual_forces, dtype=float)
-        g = self.dual_edge_circulations(self.dual_points, f)
+        f = np.asarray(dual_forces, dtype=float).reshape(-1, 3)
+        if self._force_circulation is None:  # the trapezoid rule along the fixed dual edges as a matrix
+            a, b = self.face_a, self.face_b
+            dvec = 0.5 * (self.dual_points[b] - self.dual_points[a])
+            n = len(a)
+            rows = np.repeat(np.arange(n), 6)
+            cols = np.concatenate([3 * a[:, None] + np.arange(3), 3 * b[:, None] + np.arange(3)], axis=1).ravel()
+            self._force_circulation_box[0] = sp.csr_matrix((np.concatenate([dvec, dvec], axis=1).ravel(), (rows, cols)),
+                                                           shape=(n, 3 * len(self.dual_points)))
+        g = self._force_circulation @ f.ravel()
         F = np.zeros(self.cx.n_triangles)
         F[self.interior_faces] = g / self.star2[self.interior_faces]
         return F
@@ -786,29 +894,50 @@ class VolumeFluid:
 
     # ------------------------------------------------------------------ step
     def step(self, h, dual_forces=None, velocity=None):
-        """Advance by ``h`` seconds (Fig. 6); ``dual_forces`` ``(q, 3)`` body force per dual vertex (m/s²)."""
+        """Advance by ``h`` seconds (Fig. 6); ``dual_forces`` ``(q, 3)`` body force per dual vertex (m/s²).
+
+        Inviscid: ``U = V(advected loops) + h V(⋆2F) + H c (+ inflow)`` with ``V`` =
+        :meth:`_loop_fluxes` (``= d1Φ``, ``LΦ = Ω``; ``Φ`` itself is solved for only on demand).
+        Viscous: ``U`` from ``L Φ = Ω`` of the diffused ``Ω``.
+        """
         t0 = time.perf_counter()
         vel = self.velocity_state() if velocity is None else velocity
-        self._advected_phi = None
+        self._advected_flux = None
         Om = self.advect_vorticity(h, vel)
-        phi_adv, self._advected_phi = self._advected_phi, None
+        v_adv, self._advected_flux = self._advected_flux, None
         t1 = time.perf_counter()
-        dOm = None
+        force_circ = None
         if dual_forces is not None:
             F = self.force_fluxes(dual_forces)
-            dOm = h * (self.C @ F)
-            Om += dOm
+            force_circ = h * (self.star2 * F)[self.interior_faces]  # h C F = d1ᵀ(h ⋆2F) on interior edges
+            Om += h * (self.C @ F)
             if self.H.shape[1]:
                 self.harmonic_coefficients = self.harmonic_coefficients + h * (self.H.T @ (self.star2 * F))
         t2 = time.perf_counter()
         Om = self.diffuse(Om, h)
         t3 = time.perf_counter()
         self.Omega = Om
-        if phi_adv is not None and self.viscosity == 0.0:
-            # the limiter already solved for the advected Ω: add the force's part only (L is linear)
-            phi = phi_adv if dOm is None else phi_adv + self._solve_L(dOm[self.interior_edges], None)
-            self.Phi = phi
-            U = self.d1[:, self.interior_edges] @ phi
+        if self.viscosity == 0.0 and (v_adv is not None or self.solver == "direct"):
+            # Φ is linear in Ω: the advected part (from the limiter when it ran) plus the force's part
+            direct = self.solver == "direct"
+            if v_adv is None:
+                g = self._advected_circulation
+                V = self._loop_fluxes(g if force_circ is None else g + force_circ)
+            elif force_circ is None:
+                V = v_adv
+            else:
+                V = v_adv + self._loop_fluxes(force_circ, project=not direct)
+            if direct:
+                # projects the force's part and refines the rest (one step of iterative refinement:
+                # measured ~1e-15 of the largest flux, like d2 d1 Φ); a second pass when the force's
+                # part leaves more than 1e-14 (measured 3e-14 on the bunny)
+                for _ in range(2):
+                    V = self._remove_divergence(V)
+                    if np.abs(self.d2 @ V).max() <= 1e-14 * np.abs(V).max():
+                        break
+            self._vortical = V
+            self._phi = None  # solved for on demand (Phi)
+            U = V.copy()
             if self.H.shape[1]:
                 U = U + self.H @ self.harmonic_coefficients
             if self.inflow is not None:

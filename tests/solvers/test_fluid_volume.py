@@ -319,3 +319,35 @@ def test_unforced_flow_does_not_gain_energy(domain, box_fluid, sphere_fluid):
         for _ in range(100):
             raw.step(h)
         assert raw.kinetic_energy() / e0 > 2.0
+
+
+def test_loop_fluxes_equal_d1_of_the_poisson_solution_on_every_topology(sphere_fluid):
+    """The step's Hodge-projection route (tet Laplacian) gives ``d1Φ`` with ``LΦ = d1ᵀg`` (App. B),
+    on a ball, on a solid torus (b1 = 1: the harmonic part is removed) and with an obstacle void
+    (b2 = 1: aggregated gauge row); and after a forced step ``Φ`` (solved on demand) matches ``U``."""
+    from solvers.dec import torus_surface
+
+    V, F = torus_surface(32, 12, 2.0, 0.8)
+    torus = VolumeFluid(tetrahedralize(V, F, 3000))
+    Vs, Fs = icosphere(3, 1.0)
+    Vo, Fo = icosphere(2, 0.4)
+    void = VolumeFluid(tetrahedralize(Vs, Fs, 2000, obstacles=[(Vo, Fo)]))
+    rng = np.random.default_rng(7)
+    for fl in (sphere_fluid, torus, void):
+        ei, fi = fl.interior_edges, fl.interior_faces
+        g = rng.standard_normal(len(fi))
+        ref = fl.d1[:, ei] @ fl._solve_L(fl.loop_matrix @ g)
+        got = fl._loop_fluxes(g)
+        assert _rel(got - ref, ref) < 1e-11
+        assert np.abs(got[fl.cx.boundary_simplices(2)]).max() == 0.0
+        if fl.H.shape[1]:
+            assert np.abs(fl.H.T @ (fl.star2 * got)).max() < 1e-9 * np.linalg.norm(fl.star2 * got)  # no tunnel part
+    fl = VolumeFluid(sphere_fluid.mesh)
+    fl.set_velocity_function(lambda p: np.stack([-p[:, 1], p[:, 0], 0 * p[:, 2]], axis=1))
+    X = fl.dual_points
+    for _ in range(2):
+        fl.step(0.05, dual_forces=np.stack([0 * X[:, 0], 0 * X[:, 0], X[:, 0] ** 2], axis=1))
+    ei = fl.interior_edges
+    assert _rel(fl.L @ fl.Phi - fl.Omega[ei], fl.Omega[ei]) < 1e-10
+    assert _rel(fl.d1[:, ei] @ fl.Phi - fl.U, fl.U) < 1e-10
+    assert np.abs(fl.divergence()).max() < 1e-14 * np.abs(fl.U).max()
