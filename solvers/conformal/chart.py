@@ -19,7 +19,9 @@ The steps (course notes ch. 10):
    ``cone_count``, each where it most reduces the area distortion the
    solution would have (the §5.1 greedy rule applied to the measured
    quantity, :func:`.cones.area_greedy_cone`), and also by the literal
-   ``argmax |u|`` rule, keeping the set with less area distortion
+   ``argmax |u|`` rule, keeping the set with less area distortion — the
+   ``argmax |u|`` set is placed only if its first-order prediction comes close
+   to the area set's (``MAX_U_SCREEN``)
    (``cone_rule='MAX_U'``: the literal rule only); ``'AUTO'`` adds them at ``argmax |u|`` until
    ``max |u| ≤ max_scale`` (at most ``cone_count``). Without cones the scale
    range is still capped at ``scale_cap`` by adding cones, reported. Each cone
@@ -36,10 +38,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
 from ..mesh_checks import validate_triangle_mesh
 from . import energy as en
-from .cones import area_deviation, area_greedy_cone, next_cone, quantize_cone_angles
+from .cones import (
+    area_candidates,
+    area_deviation,
+    cone_updates,
+    face_average,
+    multi_cone_update,
+    next_cone,
+    quantize_cone_angles,
+    score_cones,
+)
 from .intrinsic import Triangulation
 from .layout import corners_to_vertices, layout_corners
 from .newton import MIN_ANGLE, ConformalError, factorize_spd, solve_conformal
@@ -63,6 +75,8 @@ CONE_RULES = ("AREA", "MAX_U")
 #: ‖∇E‖∞ and Newton steps of the intermediate solves during greedy cone placement
 CONE_PLACEMENT_TOL = 1e-4
 CONE_PLACEMENT_STEPS = 2
+#: 'COUNT' places the argmax |u| set as well when its first-order prediction is within this fraction of the area set's
+MAX_U_SCREEN = 0.02
 
 
 @dataclass
@@ -307,10 +321,10 @@ def unwrap_chart(vertices: np.ndarray, faces: np.ndarray, options: ChartOptions 
     flip_mode = opt.flips
     total_iters = 0
 
-    def solve(t, to_q, fx, th, start, tol=opt.tol, max_iter=200, flips=None):
+    def solve(t, to_q, fx, th, start, tol=opt.tol, max_iter=200, flips=None, chord=False):
         nonlocal total_iters, flip_mode
         res = solve_conformal(t, th, fx, vertex_var=to_q, u0=start, flips=flips or flip_mode, tol=tol,
-                              max_iter=max_iter)
+                              max_iter=max_iter, chord=chord)
         total_iters += res.iterations
         if res.used_flips and flip_mode == "AUTO":
             flip_mode = "DEMAND"  # later solves of this chart start right away with flips on demand
@@ -336,42 +350,90 @@ def unwrap_chart(vertices: np.ndarray, faces: np.ndarray, options: ChartOptions 
     else:
         limit, threshold = opt.max_auto_cones, opt.scale_cap
     by_area = opt.cone_mode == "COUNT" and opt.cone_rule == "AREA"
+    n_d = len(d_src)
+    to_q = sp.csr_matrix((np.ones(n_d), (np.arange(n_d), d_to_q)), shape=(n_d, n_q))
     if by_area:
         q_pos = vertices[q_src]
         p3 = vertices[faces]
         q_area = 0.5 * np.linalg.norm(np.cross(p3[:, 1] - p3[:, 0], p3[:, 2] - p3[:, 0]), axis=1)
-        n_d = len(d_src)
-        to_q = sp.csr_matrix((np.ones(n_d), (np.arange(n_d), d_to_q)), shape=(n_d, n_q))
+        q_average = face_average(q_faces, n_q)
+        q_tree = cKDTree(q_pos)
 
-    def place_cones(rule, res, fixed, candidates):
-        """Greedy placement by ``rule`` from the cone-free solution; ``(cones, res, fixed)``."""
+    def hessian_factor(r, fx):
+        """``b ↦ H_FF⁻¹ b`` with eq. (10) at ``r.u`` over the free vertices of ``fx``."""
+        t_now = r.triangulation
+        cot = en.triangle_cotangents(t_now.corner_lam(r.u[d_to_q]))
+        H = (to_q.T @ en.cotan_matrix(t_now.faces, cot, n_d, scale=0.25) @ to_q).tocsr()
+        free = np.flatnonzero(~fx)
+        return factorize_spd(H[free][:, free])
+
+    def place_cones(rule, res, fixed, candidates, factor=None):
+        """Greedy placement by ``rule`` from the cone-free solution; ``(cones, res, fixed)``.
+
+        Each round predicts the effect of a cone to first order (:func:`.cones.cone_updates`) with the
+        factorised Hessian of the previous Newton step (one back-substitution per candidate), places the
+        chosen cone and starts Newton from the predicted ``u``: up to ``CONE_PLACEMENT_STEPS`` chord steps
+        with one factorisation, which the next round reuses.
+        """
         fixed, candidates, cones = fixed.copy(), candidates.copy(), []
         while len(cones) < limit and float(np.abs(res.u).max()) > max(threshold, 1e-6):
+            if factor is None:
+                factor = hessian_factor(res, fixed)
             if rule == "AREA":
-                t_now = res.triangulation
-                cot = en.triangle_cotangents(t_now.corner_lam(res.u[d_to_q]))
-                H = to_q.T @ en.cotan_matrix(t_now.faces, cot, n_d, scale=0.25) @ to_q
-                c, _ = area_greedy_cone(res.u, fixed, candidates, H, q_faces, q_area, q_pos, factorize_spd)
+                pool = area_candidates(res.u, candidates, q_faces, q_area, q_pos, tree=q_tree)
+                if len(pool) == 0:
+                    break
+                pred, D = score_cones(res.u, fixed, pool, factor, q_faces, q_area, q_average)
+                best = int(np.argmin(pred))
+                if not np.isfinite(pred[best]):
+                    break
+                c, du = int(pool[best]), D[:, best]
             else:
                 c = next_cone(res.u, candidates)
-            if c < 0:
-                break
+                if c < 0:
+                    break
+                du = cone_updates(res.u, fixed, [c], None, solve=factor)[:, 0]
             cones.append(c)
             candidates[c] = False
             fixed[c] = True
-            start = res.u.copy()
+            start = res.u + du if np.isfinite(du).all() else res.u.copy()
             start[c] = 0.0
-            # placement needs only the next choice: two warm-started Newton steps of the 2008 energy (ch. 10
-            # §5.1 uses one); the final solve below is to full accuracy
+            # placement needs only the next choice: from the predicted u, chord-Newton steps of the 2008
+            # energy (ch. 10 §5.1 uses one Newton step); the final solve below is to full accuracy
             res = solve(tri, d_to_q, fixed, theta, start, tol=CONE_PLACEMENT_TOL, max_iter=CONE_PLACEMENT_STEPS,
-                        flips="NEVER")
+                        flips="NEVER", chord=True)
+            factor = res.factor
         return cones, res, fixed
 
     if by_area:
         # greedy is not optimal: the area rule wins on scans (Nefertiti 0.46 against 0.80 for argmax |u|),
-        # argmax |u| on a few smooth shapes (Spot 0.67 against 0.69); keep the set with less area distortion
-        placed = [place_cones(rule, res, fixed, candidates) for rule in ("AREA", "MAX_U")]
-        spread = [area_deviation(r.u, q_faces, q_area) for _, r, _ in placed]
+        # argmax |u| can win on a few smooth shapes; keep the set with less area distortion. The argmax |u|
+        # set is first predicted to first order from the cone-free solution (one back-substitution per cone,
+        # :func:`.cones.multi_cone_update`) and placed with Newton only if that prediction comes within
+        # MAX_U_SCREEN of the area set's, predicted the same way (measured: the two predictions differ as
+        # the placed sets do, to 0.01; fandisk 0.256 / 0.299, spot 0.654 / 0.671, spot with a hole 0.676 / 0.779)
+        factor0 = hessian_factor(res, fixed) if limit > 0 and float(np.abs(res.u).max()) > 1e-6 else None
+        area_set = place_cones("AREA", res, fixed, candidates, factor0)
+        predicted_area = predicted_max_u = np.inf
+        if area_set[0]:
+            columns: dict = {}
+
+            def predicted_u(cone_list):
+                return res.u + multi_cone_update(res.u, fixed, cone_list, factor0, columns)
+
+            predicted_area = area_deviation(predicted_u(area_set[0]), q_faces, q_area, q_average)
+            seq, cand = [], candidates.copy()
+            while len(seq) < limit:  # the argmax |u| sequence of the first-order model
+                c = next_cone(predicted_u(seq), cand)
+                if c < 0:
+                    break
+                seq.append(c)
+                cand[c] = False
+            predicted_max_u = area_deviation(predicted_u(seq), q_faces, q_area, q_average)
+        placed = [area_set]
+        if predicted_max_u < (1.0 + MAX_U_SCREEN) * predicted_area:
+            placed.append(place_cones("MAX_U", res, fixed, candidates, factor0))
+        spread = [area_deviation(r.u, q_faces, q_area, q_average) for _, r, _ in placed]
         cones, res, fixed = placed[int(np.argmin(spread))]
     else:
         cones, res, fixed = place_cones("MAX_U", res, fixed, candidates)

@@ -23,6 +23,13 @@ factorisation; the candidates are the local maxima of ``|u|`` and of
 against 0.798 for ``argmax |u|`` (ABF++: 0.977); the prediction is within
 0.3 % of the laid-out value (``log(A_uv/A_3D)`` correlates with ``2 ū_t`` at
 0.996, so neither slivers, the repair step nor the cone cuts contribute).
+The back-substitutions reuse the factorised Hessian of the Newton step that
+placed the previous cone (:attr:`.newton.SolveResult.factor`), one 1-D solve
+per candidate (SuperLU is slower per column with a 2-D right-hand side:
+measured 0.147 s against 0.095 s for 60 columns on a 6.4k system, 1.01 s
+against 0.71 s on 50k). :func:`multi_cone_update` is the same linearisation
+for several cones at once, ``δu = −G (G_CC)⁻¹ u_C``; ``'COUNT'`` uses it to
+predict the ``argmax |u|`` set cheaply (:mod:`.chart`).
 
 Quantisation rounds each cone's angle sum to the nearest positive multiple of
 π/2; when the angle sums are all prescribed (no fixed ``u``), Gauss–Bonnet
@@ -37,7 +44,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-__all__ = ["quantize_cone_angles", "next_cone", "area_greedy_cone", "area_deviation", "cone_updates"]
+__all__ = ["quantize_cone_angles", "next_cone", "area_greedy_cone", "area_deviation", "cone_updates",
+           "area_candidates", "score_cones", "face_average", "multi_cone_update"]
 
 QUARTER = 0.5 * np.pi
 #: candidates of :func:`area_greedy_cone`: this many local maxima of each of ``|u|`` and ``|u − ū|`` …
@@ -46,20 +54,31 @@ AREA_CANDIDATES = 30
 AREA_CANDIDATE_SPACING = 0.07
 
 
-def area_deviation(u: np.ndarray, face_vertices: np.ndarray, face_areas: np.ndarray) -> np.ndarray:
+def face_average(face_vertices: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """``(m, n)`` sparse matrix taking ``u`` to ``2 ū_t`` (twice the mean ``u`` of each triangle's corners)."""
+    m = len(face_vertices)
+    return sp.csr_matrix((np.full(3 * m, 2.0 / 3.0), (np.repeat(np.arange(m), 3), face_vertices.ravel())),
+                         shape=(m, n_vertices))
+
+
+def area_deviation(u: np.ndarray, face_vertices: np.ndarray, face_areas: np.ndarray,
+                   average: sp.spmatrix | None = None) -> np.ndarray:
     """Predicted area distortion: area-weighted std of ``2 ū_t`` about its weighted mean.
 
     ``u (n,)`` or ``(n, k)`` (one column per candidate); ``face_vertices (m, 3)``;
-    ``face_areas (m,)`` 3D areas. Returns a float or ``(k,)``.
+    ``face_areas (m,)`` 3D areas; ``average``: :func:`face_average` (built here if None).
+    Returns a float or ``(k,)``.
     """
-    m = len(face_vertices)
-    average = sp.csr_matrix((np.full(3 * m, 2.0 / 3.0), (np.repeat(np.arange(m), 3), face_vertices.ravel())),
-                            shape=(m, len(u)))
+    if average is None:
+        average = face_average(face_vertices, len(u))
     two_mean = average @ u  # (m,) or (m, k): 2 ū_t
     w = face_areas / face_areas.sum()
-    w = w.reshape((-1,) + (1,) * (two_mean.ndim - 1))
-    mean = (w * two_mean).sum(axis=0)
-    return np.sqrt(np.maximum((w * (two_mean - mean) ** 2).sum(axis=0), 0.0))
+    mean = w @ two_mean
+    # E[x²] − E[x]² would cancel badly (the mean is far from 0); centre first
+    centred = two_mean - mean
+    if centred.ndim == 1:
+        return float(np.sqrt(max(float(w @ (centred * centred)), 0.0)))
+    return np.sqrt(np.maximum(np.einsum("m,mk,mk->k", w, centred, centred), 0.0))
 
 
 def _spread_maxima(score, candidates, positions, tree, radius, count):
@@ -75,59 +94,112 @@ def _spread_maxima(score, candidates, positions, tree, radius, count):
     return out
 
 
-def cone_updates(u: np.ndarray, fixed: np.ndarray, vertices: np.ndarray, hessian: sp.spmatrix, factorize) -> np.ndarray:
+def cone_updates(u: np.ndarray, fixed: np.ndarray, vertices: np.ndarray, hessian: sp.spmatrix | None,
+                 factorize=None, *, solve=None) -> np.ndarray:
     """First-order change of ``u`` ``(n, k)`` when each of the free ``vertices (k,)`` becomes a free cone.
 
     Fixing ``u_c`` at 0 (from ``u_c``) and re-solving moves the solution by
     ``δu = −u_c g/g_c`` where ``H_FF g = e_c`` over the free vertices ``F``
     (``g`` is zero on the fixed vertices): the linearisation of ``∇_F E = 0``
-    (``H δu = 0`` on ``F`` except ``c``, ``δu_c = −u_c``). ``hessian (n, n)`` is eq. (10) at ``u``.
+    (``H δu = 0`` on ``F`` except ``c``, ``δu_c = −u_c``). ``hessian (n, n)`` is eq. (10) at ``u``,
+    factorised by ``factorize`` (``A ↦ solve``); or pass ``solve`` (``b ↦ H_FF⁻¹ b`` over ``F``, e.g. the
+    factor a Newton step just used: :attr:`.newton.SolveResult.factor`) and ``hessian=None``.
     Columns whose ``g_c ≤ 0`` (a vertex cut off from the rest) are NaN.
     """
     u = np.asarray(u, float)
     vertices = np.asarray(vertices, np.int64)
     free = np.flatnonzero(~np.asarray(fixed, bool))
-    solve = factorize(sp.csr_matrix(hessian)[free][:, free])
-    rhs = np.zeros((len(free), len(vertices)))
-    rhs[np.searchsorted(free, vertices), np.arange(len(vertices))] = 1.0
+    if solve is None:
+        solve = factorize(sp.csr_matrix(hessian)[free][:, free])
+    pos = np.searchsorted(free, vertices)
     g = np.zeros((len(u), len(vertices)))
-    g[free] = solve(rhs).reshape(len(free), len(vertices))
+    e = np.zeros(len(free))
+    for k, p in enumerate(pos):  # one 1-D back-substitution per column: SuperLU is slower with a 2-D rhs
+        e[p] = 1.0
+        g[free, k] = solve(e)
+        e[p] = 0.0
     gc = g[vertices, np.arange(len(vertices))]
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = np.where(gc > 0, -u[vertices] / gc, np.nan)
     return g * scale[None, :]
 
 
-def area_greedy_cone(u: np.ndarray, fixed: np.ndarray, candidates: np.ndarray, hessian: sp.spmatrix,
+def area_candidates(u: np.ndarray, candidates: np.ndarray, face_vertices: np.ndarray, face_areas: np.ndarray,
+                    positions: np.ndarray, *, count: int = AREA_CANDIDATES, tree: cKDTree | None = None):
+    """Candidate cones of the area rule ``(k,)``: spread local maxima of ``|u|`` and of ``|u − ū|``.
+
+    The first of them is ``argmax |u|`` over ``candidates``, the §5.1 rule's choice.
+    """
+    area = float(face_areas.sum())
+    tree = cKDTree(positions) if tree is None else tree
+    radius = AREA_CANDIDATE_SPACING * np.sqrt(area)
+    w = face_areas / area
+    ubar = float(np.sum(w * u[face_vertices].mean(axis=1)))
+    by_u = _spread_maxima(np.abs(u), candidates, positions, tree, radius, count)
+    by_dev = _spread_maxima(np.abs(u - ubar), candidates, positions, tree, radius, count)
+    _, first = np.unique(np.array(by_u + by_dev, np.int64), return_index=True)
+    return np.array(by_u + by_dev, np.int64)[np.sort(first)]
+
+
+def score_cones(u, fixed, pool, solve, face_vertices, face_areas, average=None):
+    """Predicted area std ``(k,)`` (inf where undefined) and first-order updates ``(n, k)`` of cones at ``pool``.
+
+    ``solve``: ``b ↦ H_FF⁻¹ b`` over the free vertices (see :func:`cone_updates`).
+    """
+    D = cone_updates(u, fixed, pool, None, solve=solve)
+    pred = area_deviation(u[:, None] + D, face_vertices, face_areas, average)
+    return np.where(np.isfinite(pred), pred, np.inf), D
+
+
+def area_greedy_cone(u: np.ndarray, fixed: np.ndarray, candidates: np.ndarray, hessian: sp.spmatrix | None,
                      face_vertices: np.ndarray, face_areas: np.ndarray, positions: np.ndarray,
-                     factorize, *, count: int = AREA_CANDIDATES):
+                     factorize=None, *, count: int = AREA_CANDIDATES, solve=None):
     """The candidate whose cone most reduces the predicted area distortion: ``(vertex, predicted std)``.
 
     u : ``(n,)`` current solution (converged or nearly so) with ``fixed (n,)`` vertices;
     candidates : ``(n,)`` bool (a subset of the free vertices); hessian : ``(n, n)`` eq. (10) at ``u``;
     face_vertices ``(m, 3)``, face_areas ``(m,)``, positions ``(n, 3)``: the 3D triangles;
-    factorize : ``A ↦ solve`` for a sparse SPD matrix (:func:`.newton.factorize_spd`).
+    factorize : ``A ↦ solve`` for a sparse SPD matrix (:func:`.newton.factorize_spd`), or ``solve``
+    for ``H_FF`` directly (see :func:`cone_updates`).
     Returns ``(-1, nan)`` if there is no candidate. The prediction is the
     first-order update :func:`cone_updates`, see the module docstring.
     """
     u = np.asarray(u, float)
     if not candidates.any():
         return -1, float("nan")
-    area = float(face_areas.sum())
-    tree = cKDTree(positions)
-    radius = AREA_CANDIDATE_SPACING * np.sqrt(area)
-    w = face_areas / area
-    ubar = float(np.sum(w * u[face_vertices].mean(axis=1)))
-    pool = np.unique(np.concatenate([
-        _spread_maxima(np.abs(u), candidates, positions, tree, radius, count),
-        _spread_maxima(np.abs(u - ubar), candidates, positions, tree, radius, count),
-    ])).astype(np.int64)
-    pred = area_deviation(u[:, None] + cone_updates(u, fixed, pool, hessian, factorize), face_vertices, face_areas)
-    pred = np.where(np.isfinite(pred), pred, np.inf)
+    pool = area_candidates(u, candidates, face_vertices, face_areas, positions, count=count)
+    if solve is None:
+        free = np.flatnonzero(~np.asarray(fixed, bool))
+        solve = factorize(sp.csr_matrix(hessian)[free][:, free])
+    pred, _ = score_cones(u, fixed, pool, solve, face_vertices, face_areas)
     best = int(np.argmin(pred))
     if not np.isfinite(pred[best]):
         return -1, float("nan")
     return int(pool[best]), float(pred[best])
+
+
+def multi_cone_update(u: np.ndarray, fixed: np.ndarray, cones: np.ndarray, solve, columns: dict | None = None):
+    """First-order change of ``u`` ``(n,)`` when all free vertices ``cones (k,)`` become free cones at once.
+
+    ``δu = −G (G_CC)⁻¹ u_C`` with ``G = H_FF⁻¹ E_C`` (``E_C`` the unit columns of the cones;
+    ``solve``: ``b ↦ H_FF⁻¹ b`` over the free vertices of ``fixed``): zero gradient on ``F \\ C`` of the
+    quadratic model and ``u + δu = 0`` on ``C`` (:func:`cone_updates` is the case ``k = 1``).
+    ``columns``: cache ``{vertex: G column (n,)}`` shared between calls with the same ``solve``.
+    """
+    cones = np.asarray(cones, np.int64)
+    columns = {} if columns is None else columns
+    free = np.flatnonzero(~np.asarray(fixed, bool))
+    for c in cones:
+        if int(c) not in columns:
+            e = np.zeros(len(free))
+            e[np.searchsorted(free, c)] = 1.0
+            g = np.zeros(len(u))
+            g[free] = solve(e)
+            columns[int(c)] = g
+    if len(cones) == 0:
+        return np.zeros(len(u))
+    G = np.stack([columns[int(c)] for c in cones], axis=1)
+    return -G @ np.linalg.solve(G[cones], u[cones])
 
 
 def next_cone(u: np.ndarray, candidates: np.ndarray) -> int:

@@ -60,6 +60,9 @@ class SolveResult:
     iterations : Newton iterations (all phases); grad_inf : ``‖∇E‖∞`` at the end (radians / 2).
     flips : Ptolemy flips applied; used_flips : whether the flip phase ran.
     min_angle : smallest corner angle of the final triangulation (radians).
+    factor : ``b ↦ H_FF⁻¹ b`` over the free vertices ``F`` (``~fixed``) with the Hessian of the last
+        Newton step (at the iterate before it), or None if no step was taken; greedy cone placement
+        reuses it to predict the next cone (:mod:`.cones`).
     """
 
     u: np.ndarray
@@ -73,6 +76,7 @@ class SolveResult:
     energy: float = 0.0
     history: list = field(default_factory=list)
     degenerate_history: list = field(default_factory=list)
+    factor: object = None
 
 
 def check_gauss_bonnet(theta_target: np.ndarray, fixed: np.ndarray, n_faces: int, var_faces_count: np.ndarray):
@@ -131,6 +135,7 @@ def solve_conformal(
     flips: str = "AUTO",
     tol: float = 1e-10,
     max_iter: int = 200,
+    chord: bool = False,
 ) -> SolveResult:
     """Minimise the conformal energy over the free ``u``; ``‖∇E‖∞ < tol`` (eq. 9) stops it.
 
@@ -141,6 +146,8 @@ def solve_conformal(
     fixed : ``(n_var,)`` bool, vertices whose ``u`` stays at ``u0``.
     vertex_var : ``(n,)`` solve vertex of each triangulation vertex (default identity).
     u0 : ``(n_var,)`` start and fixed values (default 0).
+    chord : factorise the Hessian at the first step only and reuse it (chord Newton: linear
+        convergence; meant for the approximate solves of greedy cone placement, with ``flips='NEVER'``).
     flips : ``'AUTO'``, ``'DEMAND'`` (AUTO without its first stage: for a warm start of a
         problem known to need flips), ``'ALWAYS'`` or ``'NEVER'`` (see the module docstring).
     """
@@ -166,6 +173,8 @@ def solve_conformal(
     Pf = P[:, free].tocsc()
     history: list = []
     degenerate_history: list = []
+    last_factor = [None]
+    last_eval: dict = {}
 
     def evaluate(t: Triangulation, u_var):
         us = u_var[vertex_var]
@@ -176,7 +185,11 @@ def solve_conformal(
         scale = float(np.abs(f).sum()) + 1.0
         theta = en.angle_sums(vertex_var[t.faces], alpha, n_var)
         g = 0.5 * (theta_target - theta)
+        last_eval.update(t=t, u=u_var, cl=cl, alpha=alpha, E=E)  # the final state needs no re-evaluation
         return E, g, scale, cl
+
+    def angles_of(cl):
+        return last_eval["alpha"] if last_eval.get("cl") is cl else en.triangle_angles(cl)
 
     def blocking_edges(t: Triangulation, cl_try: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Interior long edges of the triangles that the trial step pushes out of the triangle inequality."""
@@ -206,13 +219,18 @@ def solve_conformal(
             gf = g[free]
             gnorm = float(np.abs(gf).max()) if len(gf) else 0.0
             history.append(gnorm)
-            degenerate_history.append(int((en.triangle_angles(cl).min(axis=1) < MIN_ANGLE).sum()))
+            degenerate_history.append(int((angles_of(cl).min(axis=1) < MIN_ANGLE).sum()))
             if gnorm < tol:
                 converged = True
                 break
-            cot = en.triangle_cotangents(cl)
-            H = Pf.T @ en.cotan_matrix(t.faces, cot, n, scale=0.25) @ Pf
-            d = factorize_spd(H)(-gf)
+            if chord and last_factor[0] is not None:
+                solve_h = last_factor[0]
+            else:
+                cot = en.triangle_cotangents(cl)
+                H = Pf.T @ en.cotan_matrix(t.faces, cot, n, scale=0.25) @ Pf
+                solve_h = factorize_spd(H)
+                last_factor[0] = solve_h
+            d = solve_h(-gf)
             if not np.all(np.isfinite(d)):
                 break
             slope = float(np.dot(gf, d))
@@ -278,12 +296,14 @@ def solve_conformal(
             iters += more
     else:
         u, g, iters, converged = run(work, u, {"ALWAYS": "delaunay", "NEVER": "fixed"}[flips])
-    min_angle = _min_angle(work, u[vertex_var])
+    t_last = last_eval.get("t")
+    same = last_eval.get("u") is u and t_last is not None and (t_last is work or t_last.faces is work.faces)
+    min_angle = float(last_eval["alpha"].min()) if same else _min_angle(work, u[vertex_var])
     use_flips = work.n_flips > tri.n_flips
     if gauge is not None:
         u = u - u.mean()
     gf = g[free]
-    E_final = evaluate(work, u)[0]
+    E_final = last_eval["E"] if same and gauge is None else evaluate(work, u)[0]
     return SolveResult(
         u=u,
         triangulation=work,
@@ -296,4 +316,5 @@ def solve_conformal(
         energy=E_final,
         history=history,
         degenerate_history=degenerate_history,
+        factor=last_factor[0] if gauge is None else None,
     )

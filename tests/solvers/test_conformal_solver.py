@@ -277,6 +277,47 @@ def test_cone_updates_equal_finite_differences_of_the_solution():
         assert np.abs(fd - D[:, k]).max() < 1e-5 * np.abs(D[:, k]).max()  # measured 2–4e-7
 
 
+def test_newton_factor_and_multi_cone_update_solve_the_linearised_cone_problem():
+    v, f, tri, bnd, res, H, area = _solved_cap(3, 0.5)
+    free = np.flatnonzero(~bnd)
+    # the factor a solve returns is H_FF⁻¹ at the last Newton step's start, off by that (tiny) step
+    b = np.random.default_rng(1).standard_normal(len(free))
+    solve = factorize_spd(H[free][:, free])
+    assert np.abs(res.factor(b) - solve(b)).max() < 1e-6 * np.abs(solve(b)).max()  # measured 4e-8
+    inner = np.flatnonzero(~bnd)
+    cones = inner[[0, len(inner) // 3, np.argmin(res.u[inner])]]
+    cols = {}
+    du = cn.multi_cone_update(res.u, bnd, cones, solve, cols)
+    assert np.abs(res.u[cones] + du[cones]).max() < 1e-12  # u = 0 at every cone
+    rest = np.setdiff1d(free, cones)
+    assert np.abs((H @ du)[rest]).max() < 1e-9  # zero gradient of the quadratic model elsewhere
+    assert np.abs(du[bnd]).max() == 0.0
+    # one cone: the same as cone_updates; the cached columns are reused
+    one = cn.multi_cone_update(res.u, bnd, cones[:1], solve, cols)
+    assert np.allclose(one, cn.cone_updates(res.u, bnd, cones[:1], H, factorize_spd)[:, 0], atol=1e-10)
+    # to first order the re-solve with all three cones: fixing u_C at (1 − ε) u_C moves u by ε δu
+    eps = 1e-5
+    fixed = bnd.copy()
+    fixed[cones] = True
+    start = res.u.copy()
+    start[cones] *= 1 - eps
+    fd = (solve_conformal(tri, np.full(len(v), 2 * np.pi), fixed, u0=start, tol=1e-13).u - res.u) / eps
+    assert np.abs(fd - du).max() < 1e-5 * np.abs(du).max()
+
+
+def test_chord_newton_converges_with_one_factorisation():
+    v, f, tri, bnd, res, H, area = _solved_cap(3, 0.5)
+    fixed = bnd.copy()
+    c = int(np.argmin(res.u))
+    fixed[c] = True
+    start = res.u.copy()
+    start[c] = 0.0
+    exact = solve_conformal(tri, np.full(len(v), 2 * np.pi), fixed, u0=start, tol=1e-12)
+    chord = solve_conformal(tri, np.full(len(v), 2 * np.pi), fixed, u0=start, tol=1e-12, chord=True)
+    assert chord.converged and np.abs(chord.u - exact.u).max() < 1e-10
+    assert chord.iterations >= exact.iterations  # linear against quadratic convergence
+
+
 def test_area_rule_predicts_the_re_solved_area_distortion(monkeypatch):
     # every interior vertex as a candidate: the first-order prediction against the full non-linear re-solve
     v, f, tri, bnd, res, H, area = _solved_cap(2, 0.4)
