@@ -29,7 +29,9 @@ recorded before and after). Bars of issue 5:
   (bar ≤ 0.002);
 * ``hole`` also fills the same hole as a Blender user would (Fill + Poke Faces: a one-vertex fan,
   with the best error any cone over the rim can reach; and Fill + Poke + Subdivide + Beautify
-  Faces), each with the default tangential regulariser and without it (RELAX);
+  Faces; and Grid Fill of a UV sphere's hole), each with the default tangential regulariser and
+  without it (RELAX), and with the patch retriangulated first (``remeshed``:
+  :class:`solvers.patch_remesh.RemeshedPatchFairing`, what the operator does in Edit Mode);
 * ``sphere`` — a clean icosphere over 10 steps (radial motion, bar 1e-4·R) and perturbed
   icospheres run to convergence (radius std about the least-squares centre, bar 1e-3·R), with and
   without the tangential regulariser;
@@ -71,6 +73,7 @@ import trimesh  # noqa: E402
 from solvers import geometry as geo  # noqa: E402
 from solvers import measures  # noqa: E402
 from solvers.mesh_checks import MeshError, edge_face_incidence, validate_triangle_mesh  # noqa: E402
+from solvers import patch_remesh as pr  # noqa: E402
 from solvers import willmore as wm  # noqa: E402
 
 MESHES = Path(os.environ.get("DDG_MESHES", "/work/shared/meshes"))
@@ -488,6 +491,44 @@ def blender_fan(level=4, cuts=0, beautify=False, cap_degrees=30.0):
     return co.reshape(-1, 3), tri.reshape(-1, 3), free
 
 
+def blender_grid_fill(segments=32, rings=16, cap_degrees=33.75):
+    """A UV sphere (``segments`` × ``rings``) with the cap above ``cap_degrees`` deleted and the hole
+    Grid-Filled in Edit Mode, triangulated (beauty). Returns (positions, triangles, free): the free
+    vertices are the grid's interior (the rim and everything outside stay fixed)."""
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=segments, ring_count=rings, radius=1.0)
+    obj = bpy.context.object
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_mode(type="VERT")
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = obj.data
+    for v in me.vertices:
+        v.select = bool(v.co.z > np.cos(np.radians(cap_degrees)) + 1e-4)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.delete(type="VERT")
+    bpy.ops.mesh.select_mode(type="EDGE")
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.mesh.select_non_manifold()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    n0 = len(obj.data.vertices)
+    rim = np.array([v.select for v in obj.data.vertices])
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.fill_grid()
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.mesh.quads_convert_to_tris(quad_method="BEAUTY", ngon_method="BEAUTY")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = obj.data
+    co = np.empty(3 * len(me.vertices))
+    me.vertices.foreach_get("co", co)
+    tri = np.empty(3 * len(me.polygons), np.int64)
+    me.polygons.foreach_get("vertices", tri)
+    bpy.data.objects.remove(obj)
+    free = np.zeros(len(me.vertices), bool)
+    free[n0:] = True
+    assert not rim[free[:n0]].any()
+    return co.reshape(-1, 3), tri.reshape(-1, 3), free
+
+
 def best_cone_error(x, f, centre):
     """Least max surface distance |‖p‖ − 1| over the triangles of a one-vertex fan, over the apex
     height on the axis (the apex itself can sit on the sphere: its vertex error can be 0)."""
@@ -530,6 +571,10 @@ def bench_hole():
         "one_vertex_fan": ("Blender: Fill + Poke Faces (one centre vertex)", blender_fan(4)),
         "fan_subdivided_beautified": ("Blender: Fill + Poke + Subdivide (4 cuts) + Beautify Faces",
                                       blender_fan(4, cuts=4, beautify=True)),
+        "grid_fill_uv_sphere": ("Blender: UV sphere 32 × 16, cap above 33.75° deleted, Grid Fill",
+                                blender_grid_fill()),
+        "grid_fill_uv_sphere_64x32": ("Blender: UV sphere 64 × 32, cap above 33.75° deleted, Grid Fill",
+                                      blender_grid_fill(64, 32)),
     }
     for name, (what, (x, f, free)) in fills.items():
         entry = {"fill": what, "free_vertices": int(free.sum()), "initial_error": radius_error(x, free),
@@ -539,6 +584,22 @@ def bench_hole():
                 r = wm.willmore_fair(x, f, steps=300, step_size=c, fixed=~free, tangential=mode)
                 key = f"c={c:g}" if mode == "REGULARIZE" else f"RELAX c={c:g}"
                 entry[key] = {"error": radius_error(r.positions, free), "steps": r.steps, "converged": r.converged}
+        # the patch retriangulated (solvers.patch_remesh, the operator's default in Edit Mode)
+        for c in (1.0, 3.0):
+            t = time.perf_counter()
+            solver = pr.RemeshedPatchFairing(x, f, free, step_size=c)
+            remesh_seconds = time.perf_counter() - t
+            r = solver.run(300)
+            entry[f"remeshed c={c:g}"] = {
+                "error": radius_error(r.positions, solver.free), "steps": r.steps, "converged": r.converged,
+                "flips_during_fairing": solver.flips, "remesh_seconds": remesh_seconds,
+                "seconds": time.perf_counter() - t}
+        st = solver.remesh.stats
+        entry["remesh"] = {k: st[k] for k in ("target_length", "min_angle_before", "min_angle_after",
+                                              "patch_faces_before", "patch_faces_after", "splits", "collapses",
+                                              "flips")}
+        entry["remesh"]["free_vertices_after"] = int(solver.free.sum())
+        entry["remesh"]["operator_retriangulates"] = bool(pr.patch_needs_remesh(x, f, free))
         if name == "one_vertex_fan":
             entry["geometric_bound"] = {
                 "vertex_error_possible": 0.0,
@@ -638,10 +699,14 @@ def summary(r):
     out["hole_fill_radius_error"] = {"c=1": hole["c=1"]["error"], "c=3": hole["c=3"]["error"],
                                      "c=10": hole["c=10"]["error"], "linear_biharmonic": hole["biharmonic_error"],
                                      "bar": 0.002, "pass": min(hole["c=1"]["error"], hole["c=3"]["error"]) <= 0.002}
-    for name in ("polar_fan_fill", "one_vertex_fan", "fan_subdivided_beautified"):
+    for name in ("polar_fan_fill", "one_vertex_fan", "fan_subdivided_beautified", "grid_fill_uv_sphere",
+                 "grid_fill_uv_sphere_64x32"):
         e = r["hole"][name]
         best = min(e["c=1"]["error"], e["c=3"]["error"])
-        out[f"hole_{name}_radius_error"] = {"best_of_c=1,3": best, "bar": 0.002, "pass": best <= 0.002}
+        remeshed = min(e["remeshed c=1"]["error"], e["remeshed c=3"]["error"])
+        out[f"hole_{name}_radius_error"] = {"best_of_c=1,3": best, "remeshed_best_of_c=1,3": remeshed,
+                                            "remeshed_c=3": e["remeshed c=3"]["error"], "bar": 0.002,
+                                            "pass": best <= 0.002, "pass_remeshed": remeshed <= 0.002}
     sph = r["sphere"]
     clean = sph["clean_10_steps_REGULARIZE"]
     out["icosphere_10_steps_normal_move"] = {"mean": clean["radial_mean"], "max": clean["radial_max"], "bar": 1e-4,
@@ -674,7 +739,16 @@ def machine():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one repetition, skip the largest baseline")
+    ap.add_argument("--only", default="", help="comma-separated sections to run (e.g. hole); no summary")
     args = ap.parse_args()
+    if args.only:
+        result = {"benchmark": "willmore_fairing", "machine_before": machine()}
+        for name in args.only.split(","):
+            result[name] = {"hole": bench_hole, "sphere": bench_sphere, "drift": bench_drift,
+                            "icosphere": bench_icosphere}[name]()
+        result["machine_after"] = {"load_average": os.getloadavg()}
+        print(json.dumps(result, default=float))
+        return
     t0 = time.perf_counter()
     result = {"benchmark": "willmore_fairing", "machine_before": machine()}
     for name, fn in (("icosphere", bench_icosphere), ("scaling", lambda: bench_scaling(args.quick)),

@@ -4,9 +4,17 @@
 
 * Object Mode on the active mesh and every selected mesh;
 * Edit Mode on the selected vertices of every mesh in Edit Mode, with the
-  rest fixed — hole filling: fill the hole (Face › Fill or Grid Fill), select
-  the new patch, run; the unselected rings around it give the G1 boundary
-  conditions of ch. 5 §7.
+  rest fixed — hole filling: fill the hole (Face › Fill, Poke, Grid Fill),
+  select the new patch, run; the unselected rings around it give the G1
+  boundary conditions of ch. 5 §7. With ``remesh_patch`` (default on in Edit
+  Mode) the selected patch is first retriangulated towards the surrounding
+  edge length (:func:`solvers.patch_remesh.remesh_patch`: splits, collapses,
+  Delaunay flips, tangential relaxation; the fairing then alternates Delaunay
+  flips with its steps): a fan's one high-valence vertex and slivers fair to
+  the wrong shape otherwise. This changes the patch's topology in the mesh
+  (new vertices get every shape key interpolated from the old ones; the
+  faces outside the patch and the unselected vertices are untouched); Object
+  Mode never changes topology.
 
 The result is the shape key ``ddg_willmore`` (value 1, relative to the Basis);
 the Basis keeps the original, a re-run starts again from the Basis and
@@ -23,8 +31,10 @@ from __future__ import annotations
 
 import time
 
+import bmesh
 import bpy
 import numpy as np
+import scipy.sparse as sp
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from ..ddg_addon import bake as bake_runner
@@ -32,6 +42,7 @@ from ..ddg_addon import bridge, writers
 from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin
 from ..solvers.mesh_checks import MeshError
+from ..solvers.patch_remesh import PatchRemesh, RemeshedPatchFairing, patch_needs_remesh
 from ..solvers.willmore import WillmoreFairing
 
 KEY_NAME = "ddg_willmore"
@@ -81,6 +92,84 @@ def _apply_to_mesh(obj, positions: np.ndarray, rest: np.ndarray) -> None:
     mesh.update()
 
 
+def _read_co(data, n):
+    out = np.empty(3 * n, np.float32)
+    data.foreach_get("co", out)
+    return out.reshape(-1, 3).astype(np.float64)
+
+
+def _rebuild_patch(obj, remesh: PatchRemesh, patch_polygons: np.ndarray) -> None:
+    """Replace the polygons ``patch_polygons`` of ``obj`` (Object Mode) by the retriangulated patch.
+
+    The new vertices are appended (before anything is deleted, so BMesh
+    keeps them in order at the end), the input vertices ``remesh.removed``
+    deleted, so mesh vertex ``i`` is output vertex ``i`` of ``remesh`` (checked); the
+    patch triangles are created (material and smooth flag of the first patch
+    polygon, selected) and the patch's edges left without faces removed; then
+    the mesh positions and every shape key are set to ``remesh.interpolate``
+    of their old values (barycentric weights: new vertices get every key
+    interpolated; the vertices outside the patch keep theirs exactly).
+    """
+    mesh = obj.data
+    n_old = len(mesh.vertices)
+    old_co = _read_co(mesh.vertices, n_old)
+    key = mesh.shape_keys
+    old_keys = {kb.name: _read_co(kb.data, n_old) for kb in key.key_blocks} if key is not None else {}
+    bm = bmesh.new()
+    try:
+        bm.from_mesh(mesh)
+        bm.verts.ensure_lookup_table()
+        bm.faces.ensure_lookup_table()
+        verts = list(bm.verts)
+        out = [verts[int(i)] for i in remesh.kept]
+        for p in remesh.vertices[len(remesh.kept):]:
+            v = bm.verts.new(tuple(float(c) for c in p))
+            v.select = True
+            out.append(v)
+        doomed = [bm.faces[int(i)] for i in patch_polygons]
+        material, smooth = doomed[0].material_index, doomed[0].smooth
+        patch_edges = {e for f in doomed for e in f.edges}
+        bmesh.ops.delete(bm, geom=doomed, context="FACES_ONLY")
+        removed = [verts[int(i)] for i in np.flatnonzero(remesh.removed)]
+        if removed:
+            bmesh.ops.delete(bm, geom=removed, context="VERTS")
+        for tri in remesh.faces[remesh.patch_faces]:
+            f = bm.faces.new([out[int(i)] for i in tri])
+            f.material_index = material
+            f.smooth = smooth
+            f.select = True
+        for e in patch_edges:
+            if e.is_valid and not e.link_faces:
+                bm.edges.remove(e)
+        bm.to_mesh(mesh)
+    finally:
+        bm.free()
+    kept_co = _read_co(mesh.vertices, len(mesh.vertices))[: len(remesh.kept)]
+    if len(mesh.vertices) != len(remesh.vertices) or not np.array_equal(
+            kept_co.astype(np.float32), old_co[remesh.kept].astype(np.float32)):
+        raise RuntimeError("the retriangulated patch could not be written in order (please report)")
+    mesh.vertices.foreach_set("co", remesh.interpolate(old_co).astype(np.float32).ravel())
+    key = mesh.shape_keys
+    for name, co in old_keys.items():
+        key.key_blocks[name].data.foreach_set("co", remesh.interpolate(co).astype(np.float32).ravel())
+    mesh.update()
+
+
+def _patch_polygon_indices(obj, patch_triangles: np.ndarray) -> np.ndarray:
+    """Indices of the triangle polygons of ``obj`` whose vertices are the rows of ``patch_triangles``."""
+    arrays = bridge.read_mesh(obj, space="OBJECT")
+    n = arrays.n_vertices
+    tri = arrays.triangles
+    single = arrays.polygon_sizes[arrays.triangle_polygons] == 3
+
+    def keys(t):
+        t = np.sort(t, axis=1)
+        return (t[:, 0] * n + t[:, 1]) * n + t[:, 2]
+
+    hit = single & np.isin(keys(tri), keys(patch_triangles))
+    return arrays.triangle_polygons[hit]
+
+
 class _Task:
     """One mesh to fair: the object, its Basis positions, the solver and (animation) the writer."""
 
@@ -94,6 +183,8 @@ class _Task:
         self.writer = None
         self.frames: list[int] = []
         self.result = None  # solvers.willmore.WillmoreResult once written
+        self.patch_polygons = None  # remesh_patch: the polygons the retriangulated patch replaces
+        self.patch_faces_written = None  # the patch triangles written into the mesh
 
     @property
     def units(self) -> int:
@@ -136,6 +227,11 @@ class FairingJob(BakeJob):
             solver = task.solver
             try:
                 if not task.prepared:
+                    if task.patch_polygons is not None:  # retriangulated patch: change the topology first
+                        self._to_object_mode()
+                        _rebuild_patch(task.obj, solver.remesh, task.patch_polygons)
+                        task.rest = solver.rest_positions
+                        task.patch_faces_written = solver.faces[solver.patch_faces].copy()
                     solver.prepare()
                     task.prepared = True
                     if self.animate and not self.apply:
@@ -184,6 +280,17 @@ class FairingJob(BakeJob):
                     continue
                 task.result = solver.result()
                 positions = task.result.positions
+                if task.patch_faces_written is not None:
+                    final = solver.faces[solver.patch_faces]
+                    if not np.array_equal(final, task.patch_faces_written):  # flips during the fairing
+                        n = len(task.obj.data.vertices)
+                        polygons = _patch_polygon_indices(task.obj, task.patch_faces_written)
+                        same = PatchRemesh(
+                            vertices=solver.rest_positions, faces=solver.faces, patch_faces=solver.patch_faces,
+                            free=solver.free, weights=sp.identity(n, format="csr"), kept=np.arange(n),
+                            removed=np.zeros(n, bool), target_length=solver.remesh.target_length)
+                        _rebuild_patch(task.obj, same, polygons)
+                        task.patch_faces_written = final.copy()
                 if self.apply:
                     _apply_to_mesh(task.obj, positions, task.rest)
                 elif task.writer is None:
@@ -223,6 +330,16 @@ class FairingJob(BakeJob):
         if self.cancelled:
             return "WARNING", f"Willmore fairing cancelled, kept the steps finished so far: {body}"
         return "INFO", f"Willmore fairing: {body}"
+
+
+def _patch_polygons(arrays, free):
+    """The polygons to retriangulate: every polygon with a free vertex (all of its triangles).
+
+    Returns ``(polygon indices (q,), triangle mask (t,) bool)``.
+    """
+    poly = np.zeros(len(arrays.polygon_sizes), bool)
+    np.logical_or.at(poly, arrays.triangle_polygons, free[arrays.triangles].any(axis=1))
+    return np.flatnonzero(poly), poly[arrays.triangle_polygons]
 
 
 def _mesh_poll(cls, context):
@@ -299,6 +416,18 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
         description="How vertices may move along the surface",
     )
 
+    remesh_patch: BoolProperty(
+        name="Retriangulate Patch", default=True,
+        description=(
+            "Edit Mode: retriangulate the free patch (the selected faces with a free vertex) before and while fairing: "
+            "split its edges longer than 4/3 of the surrounding mean edge length (the fixed ring's), collapse "
+            "those shorter than 4/5 of it, flip edges towards Delaunay and relax its vertices in the surface. "
+            "Needed for holes filled by a fan (Fill + Poke, Subdivide): the bending energy depends on the "
+            "triangulation. Changes the patch's topology (new vertices get every shape key interpolated); faces "
+            "and vertices outside the patch are never touched. Object Mode never changes topology"
+        ),
+    )
+
     @classmethod
     def poll(cls, context):
         return _mesh_poll(cls, context)
@@ -319,6 +448,8 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
         sub = col.column()
         sub.active = not self.apply
         sub.prop(self, "animate")
+        if context.mode == "EDIT_MESH":
+            col.prop(self, "remesh_patch")
         col.separator()
         col.prop(self, "tangential")
         col.prop(self, "newton_iterations")
@@ -364,12 +495,22 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
             rest = _basis_positions(obj)
             if len(rest) != arrays.n_vertices:
                 raise BakeError(f"{obj.name}: its shape keys do not match its vertices")
+            options = dict(step_size=self.step_size, preserve=self.preserve,
+                           newton_iterations=self.newton_iterations, tolerance=self.tolerance,
+                           refactor_every=self.refactor_every, tangential=self.tangential)
+            patch_polygons = None
             try:
-                solver = WillmoreFairing(
-                    rest, arrays.triangles, step_size=self.step_size, preserve=self.preserve, fixed=fixed,
-                    newton_iterations=self.newton_iterations, tolerance=self.tolerance,
-                    refactor_every=self.refactor_every, tangential=self.tangential,
-                )
+                if edit_mode and self.remesh_patch:
+                    patch_polygons, patch_triangles = _patch_polygons(arrays, ~fixed)
+                    if not patch_needs_remesh(rest, arrays.triangles, ~fixed, patch_triangles):
+                        patch_polygons = None  # already like its surroundings: keep the topology
+                        self.extra_reports.append(
+                            ("INFO", f"{obj.name}: the patch is already even (valence ≤ 8, no long edges): "
+                                     "not retriangulated"))
+                if patch_polygons is not None:
+                    solver = RemeshedPatchFairing(rest, arrays.triangles, ~fixed, patch_triangles, **options)
+                else:
+                    solver = WillmoreFairing(rest, arrays.triangles, fixed=fixed, **options)
             except (MeshError, ValueError) as exc:
                 raise BakeError(f"{obj.name}: {exc}") from None
             for w in solver.warnings:
@@ -381,7 +522,9 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
                 self.extra_reports.append(("WARNING", warn))
             if key is not None and any(not kb.name.startswith(KEY_NAME) for kb in key.key_blocks[1:]):
                 self.extra_reports.append(("INFO", f"{obj.name}: the fairing starts from the Basis; your shape keys are kept"))
-            tasks.append(_Task(obj, rest, solver, self.steps))
+            task = _Task(obj, rest, solver, self.steps)
+            task.patch_polygons = patch_polygons
+            tasks.append(task)
         if not tasks:
             if edit_mode:
                 raise BakeError("Select the vertices to fair (the unselected part stays fixed)")

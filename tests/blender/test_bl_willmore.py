@@ -158,7 +158,8 @@ def _uv_sphere_with_grid_filled_hole(scene):
     return obj, patch
 
 
-def test_edit_mode_hole_filling_fairs_only_the_selection(scene):
+@pytest.mark.parametrize("remesh", [False, True])
+def test_edit_mode_hole_filling_fairs_only_the_selection(scene, remesh):
     """The 30° cap of a 2,562-vertex icosphere flattened onto its rim plane, selected and faired (G1 fill)."""
     bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=5, radius=1.0)
     obj = bpy.context.object
@@ -173,33 +174,48 @@ def test_edit_mode_hole_filling_fairs_only_the_selection(scene):
             v.co.z = rim_z
     bm.select_flush(True)
     bmesh.update_edit_mesh(obj.data)
-    assert bpy.ops.object.ddg_willmore_fair(steps=200, step_size=3.0) == {"FINISHED"}
+    co = np.array([v.co[:] for v in bm.verts])
+    assert bpy.ops.object.ddg_willmore_fair(steps=200, step_size=3.0, remesh_patch=remesh) == {"FINISHED"}
     assert obj.mode == "EDIT"
     assert obj.active_shape_key.name == "ddg_willmore"  # the faired patch is what Edit Mode shows
     bpy.ops.object.mode_set(mode="OBJECT")
     basis, faired = _key_co(obj, "Basis"), _key_co(obj, "ddg_willmore")
-    assert np.array_equal(faired[~cap], basis[~cap])  # the rest is fixed, exactly
-    before = np.abs(np.linalg.norm(basis[cap], axis=1) - 1).max()
-    after = np.abs(np.linalg.norm(faired[cap], axis=1) - 1).max()
-    # measured 0.151 → 0.00068 (the issue's bar for a filled hole: 0.002). Blender's icosphere has a
+    keep = _match_rows(co[~cap], basis)
+    assert (keep >= 0).all()
+    assert np.array_equal(faired[keep], basis[keep])  # the rest is fixed, exactly
+    patch = np.ones(len(basis), bool)
+    patch[keep] = False
+    assert len(basis) == len(co)  # an even patch is not retriangulated (patch_needs_remesh)
+    before = np.abs(np.linalg.norm(basis[patch], axis=1) - 1).max()
+    after = np.abs(np.linalg.norm(faired[patch], axis=1) - 1).max()
+    # measured 0.151 → 0.00068 (the issue's bar for a filled hole: 0.002); the cap's own layout is even,
+    # so Retriangulate Patch leaves it (forced, 395 → 389 triangles, it measured 0.00073). Blender's icosphere has a
     # valence-5 vertex at the pole, in the middle of the cap: without the tangential regulariser
     # (tangential='RELAX') the hinge energy's layout dependence leaves 0.0042 there.
     assert before > 0.14 and after < 0.002
 
 
-def test_edit_mode_grid_fill_workflow(scene):
+@pytest.mark.parametrize("remesh", [False, True])
+def test_edit_mode_grid_fill_workflow(scene, remesh):
     """Delete a cap of a UV sphere, Grid Fill the hole, run on the new (selected) patch."""
     obj, patch = _uv_sphere_with_grid_filled_hole(scene)
     assert 40 < patch.sum() < 100
-    assert bpy.ops.object.ddg_willmore_fair(steps=200) == {"FINISHED"}
+    co = np.array([v.co[:] for v in bmesh.from_edit_mesh(obj.data).verts])
+    assert bpy.ops.object.ddg_willmore_fair(steps=200, remesh_patch=remesh) == {"FINISHED"}
     bpy.ops.object.mode_set(mode="OBJECT")
     basis, faired = _key_co(obj, "Basis"), _key_co(obj, "ddg_willmore")
-    assert np.array_equal(faired[~patch], basis[~patch])
-    before = np.abs(np.linalg.norm(basis[patch], axis=1) - 1).max()
-    after = np.abs(np.linalg.norm(faired[patch], axis=1) - 1).max()
-    # measured 0.169 → 0.013 (0.011 without the tangential regulariser): the hinge energy is
-    # triangulation dependent and a grid patch on a UV sphere is far from the regular triangles of an
-    # icosphere (0.00068 above); the issue's 0.002 is not met here
+    keep = _match_rows(co[~patch], basis)
+    assert (keep >= 0).all() and np.array_equal(faired[keep], basis[keep])
+    moved = np.ones(len(basis), bool)
+    moved[keep] = False
+    before = np.abs(np.linalg.norm(basis[moved], axis=1) - 1).max()
+    after = np.abs(np.linalg.norm(faired[moved], axis=1) - 1).max()
+    # measured 0.169 → 0.013 (0.011 without the tangential regulariser). A grid is already even
+    # (valence ≤ 8, no long edges), so Retriangulate Patch leaves it (retriangulated it measured 0.022
+    # with the selected rim free, 0.015 with the rim fixed). The hinge energy is triangulation
+    # dependent and the fixed rings of a 32 × 16 UV sphere are long, anisotropic facets; the issue's
+    # 0.002 is not met here (benchmarks/willmore_fairing.py: 64 × 32 reaches 0.006).
+    assert len(basis) == len(co)  # not retriangulated
     assert before > 0.15 and after < 0.02
 
 
@@ -343,3 +359,178 @@ def test_undo_in_edit_mode_restores_the_keys(scene):
     bpy.ops.object.mode_set(mode="OBJECT")
     obj = bpy.context.object
     assert _keys(obj) == [] and np.array_equal(positions(obj), rest.astype(np.float32).astype(float))
+
+
+def _filled_icosphere_hole(scene, poke=True, cuts=0, beautify=False, lift_key=False):
+    """Blender's 2,562-vertex icosphere, its 30° cap deleted and filled as a user would: Face › Fill
+    (one n-gon), Poke Faces (a one-vertex fan), optionally Subdivide and Beautify. The new patch is
+    selected. Returns (object, vertices before (n, 3), unselected mask (n,), outside faces)."""
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=5, radius=1.0)
+    obj = bpy.context.object
+    if lift_key:  # a user key: a constant offset, which interpolation reproduces exactly
+        obj.shape_key_add(name="Basis", from_mix=False)
+        kb = obj.shape_key_add(name="Lift", from_mix=False)
+        co = _key_co(obj, "Basis") + [0.0, 0.0, 0.25]
+        kb.data.foreach_set("co", co.astype(np.float32).ravel())
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(obj.data)
+    cap = [v for v in bm.verts if v.co.z > np.cos(np.radians(30))]
+    bmesh.ops.delete(bm, geom=cap, context="VERTS")
+    bmesh.update_edit_mesh(obj.data)
+    bpy.ops.mesh.select_mode(type="EDGE")
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.mesh.select_non_manifold()
+    bpy.ops.mesh.edge_face_add()
+    if poke:
+        bpy.ops.mesh.poke()
+    if cuts:
+        bpy.ops.mesh.subdivide(number_cuts=cuts)
+    if beautify:
+        bpy.ops.mesh.beautify_fill()
+    if cuts:  # Subdivide also cut the rim edges: triangulate the ring's n-gons (beauty) as the user must
+        bpy.ops.mesh.select_mode(type="FACE")
+        bpy.ops.mesh.select_all(action="INVERT")
+        bpy.ops.mesh.quads_convert_to_tris(quad_method="BEAUTY", ngon_method="BEAUTY")
+        bpy.ops.mesh.select_all(action="INVERT")
+    bpy.ops.mesh.select_mode(type="VERT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = obj.data
+    co = positions(obj, evaluated=False)
+    sel = np.array([v.select for v in me.vertices])
+    outside = {tuple(sorted(p.vertices)) for p in me.polygons if not any(sel[i] for i in p.vertices)}
+    bpy.ops.object.mode_set(mode="EDIT")
+    return obj, co, ~sel, outside
+
+
+def test_edit_mode_fill_poke_fan_is_retriangulated_and_faired(scene):
+    """Fill + Poke (a one-vertex fan of valence ~40): with the default Retriangulate Patch the patch
+    fairs round; the unselected vertices, the faces outside the patch and a user key are kept."""
+    obj, co, fixed, outside = _filled_icosphere_hole(scene, lift_key=True)
+    assert bpy.ops.object.ddg_willmore_fair(steps=300, step_size=3.0) == {"FINISHED"}
+    assert obj.mode == "EDIT" and obj.active_shape_key.name == "ddg_willmore"
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = obj.data
+    assert len(me.vertices) > len(co) + 50  # the patch got the vertices it needs
+    assert _keys(obj) == ["Basis", "Lift", "ddg_willmore"]
+    basis, faired, lift = _key_co(obj, "Basis"), _key_co(obj, "ddg_willmore"), _key_co(obj, "Lift")
+    # everything outside the patch is untouched, exactly (indices after a collapsed-away fill vertex
+    # move down by one, so match by position)
+    keep = _match_rows(co[fixed], basis)
+    assert (keep >= 0).all() and len(np.unique(keep)) == len(keep)
+    assert np.array_equal(faired[keep], basis[keep])
+    now = {tuple(sorted(p.vertices)) for p in me.polygons}
+    assert outside <= now
+    # new vertices got the user key interpolated (a constant offset: exact up to float32)
+    assert np.abs(lift - basis - [0.0, 0.0, 0.25]).max() < 1e-5
+    _assert_closed_and_oriented(_tris(obj), len(me.vertices))
+    patch = np.ones(len(me.vertices), bool)
+    patch[keep] = False  # the rim (selected) moves too, the unselected rings hold it
+    before = np.abs(np.linalg.norm(basis[patch], axis=1) - 1).max()
+    after = np.abs(np.linalg.norm(faired[patch], axis=1) - 1).max()
+    # measured 0.153 → 0.0011 (bar 0.002; the rim, selected, moves too; 140 → 500 patch triangles,
+    # smallest angle 7.0° → 38.6°); without retriangulation 0.174 (no one-vertex fan can do better than 0.031)
+    assert before > 0.1 and after < 0.002
+
+
+def _match_rows(old, new):
+    """Index in ``new`` of every row of ``old`` (exact float32 match; -1 where absent)."""
+    table = {tuple(r): i for i, r in enumerate(np.asarray(new, np.float32).tolist())}
+    return np.array([table.get(tuple(r), -1) for r in np.asarray(old, np.float32).tolist()])
+
+
+def _assert_closed_and_oriented(tris, n):
+    heads, tails = tris.ravel(), tris[:, [1, 2, 0]].ravel()
+    directed = heads * n + tails
+    assert len(np.unique(directed)) == len(directed)  # no half-edge twice: consistently oriented, manifold
+    assert np.isin(tails * n + heads, directed).all()  # every half-edge has its twin: closed
+
+
+def test_edit_mode_fill_poke_without_retriangulation_keeps_topology(scene):
+    obj, co, fixed, _ = _filled_icosphere_hole(scene)
+    n = len(co)
+    assert bpy.ops.object.ddg_willmore_fair(steps=50, step_size=3.0, remesh_patch=False) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert len(obj.data.vertices) == n
+
+
+def test_edit_mode_fill_poke_subdivide_beautify(scene):
+    obj, co, fixed, _ = _filled_icosphere_hole(scene, cuts=4, beautify=True)
+    assert bpy.ops.object.ddg_willmore_fair(steps=300, step_size=3.0) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    basis, faired = _key_co(obj, "Basis"), _key_co(obj, "ddg_willmore")
+    keep = _match_rows(co[fixed], basis)
+    assert (keep >= 0).all() and np.array_equal(faired[keep], basis[keep])
+    _assert_closed_and_oriented(_tris(obj), len(obj.data.vertices))
+    patch = np.ones(len(faired), bool)
+    patch[keep] = False
+    after = np.abs(np.linalg.norm(faired[patch], axis=1) - 1).max()
+    # measured 0.00091 (1,400 → 520 patch triangles, 8.5° → 31.6°); without retriangulation 0.0086
+    # (benchmarks/willmore_fairing.py); bar 0.002
+    assert after < 0.002
+
+
+def test_edit_mode_retriangulation_apply_without_keys_writes_the_mesh(scene):
+    obj, co, fixed, _ = _filled_icosphere_hole(scene)
+    assert bpy.ops.object.ddg_willmore_fair(steps=300, step_size=3.0, apply=True) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert obj.data.shape_keys is None
+    x = positions(obj, evaluated=False)
+    assert len(x) > len(co)
+    keep = _match_rows(co[fixed], x)
+    assert (keep >= 0).all()
+    patch = np.ones(len(x), bool)
+    patch[keep] = False
+    assert np.abs(np.linalg.norm(x[patch], axis=1) - 1).max() < 0.002
+
+
+@pytest.mark.parametrize("lift_key", [False, True])
+@pytest.mark.parametrize("remesh", [True, False])
+def test_undo_in_edit_mode_restores_the_retriangulated_patch(scene, remesh, lift_key):
+    obj, co, fixed, outside = _filled_icosphere_hole(scene, lift_key=lift_key)
+    n = len(co)
+    name = obj.name
+    window = bpy.context.window_manager.windows[0]
+    with bpy.context.temp_override(window=window):
+        bpy.ops.ed.undo_push(message="before fairing")
+        bpy.ops.object.ddg_willmore_fair(steps=20, step_size=3.0, remesh_patch=remesh)
+        bpy.ops.ed.undo_push(message="Willmore Fairing")
+        assert (len(bpy.data.objects[name].data.vertices) > n) == remesh
+        bpy.ops.ed.undo()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    obj = bpy.data.objects[name]
+    assert len(obj.data.vertices) == n
+    assert {tuple(sorted(p.vertices)) for p in obj.data.polygons} >= outside
+    if not lift_key:
+        assert _keys(obj) == [] and np.array_equal(positions(obj), co.astype(np.float32).astype(float))
+        return
+    # the mesh, the Basis and the user's key come back exactly; Blender's Edit-Mode undo does not
+    # delete a shape-key block added while other keys exist (the same without retriangulation), so
+    # the ddg_willmore block is left behind (re-run or Clear Willmore Fairing replaces/removes it)
+    assert _keys(obj)[:2] == ["Basis", "Lift"]
+    assert np.array_equal(_key_co(obj, "Basis"), co.astype(np.float32).astype(float))
+    assert np.allclose(_key_co(obj, "Lift") - co, [0.0, 0.0, 0.25], atol=1e-6)
+
+
+def test_object_mode_never_changes_topology(scene):
+    """Object Mode fairs the whole mesh with its own triangulation, even a fan-filled one."""
+    obj, co, fixed, _ = _filled_icosphere_hole(scene)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    n, faces = len(obj.data.vertices), {tuple(p.vertices) for p in obj.data.polygons}
+    assert bpy.ops.object.ddg_willmore_fair(steps=5, fixed_group="") == {"FINISHED"}
+    assert len(obj.data.vertices) == n and {tuple(p.vertices) for p in obj.data.polygons} == faces
+    assert len(_key_co(obj, "ddg_willmore")) == n
+
+
+def test_edit_mode_retriangulation_with_animation(scene):
+    obj, co, fixed, _ = _filled_icosphere_hole(scene)
+    start = scene.frame_start
+    assert bpy.ops.object.ddg_willmore_fair(steps=4, step_size=3.0, animate=True) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    names = _keys(obj)
+    seq = [k for k in names if k.startswith("ddg_willmore_")]
+    assert seq[0] == f"ddg_willmore_{start:04d}" and len(seq) == 5  # the initial state and 4 steps
+    n = len(obj.data.vertices)
+    assert n > len(co)
+    first = _key_co(obj, seq[0])
+    assert len(first) == n and np.array_equal(first, _key_co(obj, "Basis"))
+    assert not np.array_equal(_key_co(obj, seq[-1]), first)
