@@ -101,7 +101,7 @@ import scipy.sparse as sp
 
 from . import geometry as geo
 from . import hinges as hg
-from .curvature import angle_defects, mean_curvature
+from .curvature import boundary_vertex_mask
 from .measures import enclosed_volume, surface_area
 from .mesh_checks import edge_face_incidence, validate_triangle_mesh
 
@@ -297,10 +297,38 @@ def willmore_functional(vertices: np.ndarray, faces: np.ndarray) -> float:
     (``solvers.curvature.willmore_energy`` is the course's ch. 3 ``∫H²``
     without the Gauss–Bonnet term.)
     """
-    vertices = np.asarray(vertices, float)
-    h = mean_curvature(vertices, faces)
-    area = geo.mixed_voronoi_areas(vertices, faces)
-    return float(np.sum(h * h * area) - np.sum(angle_defects(vertices, faces)))
+    # one pass over the triangles (the same quantities as mean_curvature / mixed_voronoi_areas /
+    # angle_defects, which each redo it): edge vectors, cotangents, corner angles, normals
+    x = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    n = len(x)
+    e = geo.face_vectors(x, f)  # e[:, k] = p_{k+2} − p_{k+1}, the edge opposite corner k
+    sq = np.einsum("fkd,fkd->fk", e, e)
+    area_normal = geo._cross(e[:, 0], e[:, 1])  # (p1 − p0) × (p2 − p0): 2 A n_f
+    double_areas = np.sqrt(np.einsum("fd,fd->f", area_normal, area_normal))
+    dots = -np.einsum("fkd,fkd->fk", e[:, [2, 0, 1]], e[:, [1, 2, 0]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = dots / double_areas[:, None]
+    # (L x) at corner c: ½ cot_{c+1} e_{c+1} − ½ cot_{c−1} e_{c−1} (the cotan Laplacian's rows)
+    nxt, prv = [1, 2, 0], [2, 0, 1]
+    lx_corner = 0.5 * (cot[:, nxt, None] * e[:, nxt] - cot[:, prv, None] * e[:, prv])
+    idx = f.ravel()
+    lx = np.stack([np.bincount(idx, weights=lx_corner[..., d].ravel(), minlength=n) for d in range(3)], axis=1)
+    normal = np.stack([np.bincount(idx, weights=np.repeat(area_normal[:, d], 3), minlength=n) for d in range(3)], axis=1)
+    # mixed Voronoi areas (geometry.mixed_voronoi_areas)
+    voronoi = (sq[:, nxt] * cot[:, nxt] + sq[:, prv] * cot[:, prv]) / 8.0
+    obtuse = dots < 0
+    part = np.where(obtuse.any(axis=1)[:, None], np.where(obtuse, 0.25, 0.125) * double_areas[:, None], voronoi)
+    area = np.bincount(idx, weights=part.ravel(), minlength=n)
+    # H A = (L x)·n̂ / 2  →  H² A = ((L x)·n̂)² / (4 A)
+    norm = np.linalg.norm(normal, axis=1)
+    proj = np.divide(np.einsum("id,id->i", lx, normal), norm, out=np.zeros(n), where=norm > 0)
+    h2a = np.divide(proj * proj, 4.0 * area, out=np.zeros(n), where=area > 0)
+    angle_sum = np.bincount(idx, weights=np.arctan2(double_areas[:, None], dots).ravel(), minlength=n)
+    used = np.bincount(idx, minlength=n) > 0
+    full = np.where(boundary_vertex_mask(f, n), np.pi, 2.0 * np.pi)
+    defects = np.where(used, full - angle_sum, 0.0)
+    return float(np.sum(h2a) - np.sum(defects))
 
 
 def volume_gradient(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

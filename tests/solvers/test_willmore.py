@@ -126,6 +126,27 @@ def test_willmore_functional_sphere_torus_disk():
     assert wm.hinge_bending_energy(v, f) / (4 * np.pi) == pytest.approx(2.0, abs=0.05)
 
 
+def test_willmore_functional_equals_its_definition_from_the_curvature_module():
+    """The fused one-pass W equals ∫H² dA − Σ K_i A_i built from curvature.mean_curvature,
+    geometry.mixed_voronoi_areas and curvature.angle_defects, on closed, open, obtuse and noisy meshes."""
+    rng = np.random.default_rng(3)
+    v, f = grid_disk(12)
+    v = v + 0.02 * rng.standard_normal(v.shape)  # open, irregular, obtuse triangles
+    v[:, 2] += 0.3 * v[:, 0] ** 2
+    vt, ft, _ = torus(2.0, 0.7, 24, 12)
+    cases = [icosphere(3), (vt, ft), (v, f)]
+    vi, fi = icosphere(2)
+    cases.append((vi + 0.05 * rng.standard_normal(vi.shape), fi))
+    for v, f in cases:
+        h = curvature.mean_curvature(v, f)
+        ref = float(np.sum(h * h * geo.mixed_voronoi_areas(v, f)) - np.sum(curvature.angle_defects(v, f)))
+        assert abs(wm.willmore_functional(v, f) - ref) <= 1e-12 * max(1.0, abs(ref))
+    # an unreferenced vertex contributes nothing
+    v, f = icosphere(2)
+    extra = np.vstack([v, [[5.0, 5.0, 5.0]]])
+    assert abs(wm.willmore_functional(extra, f) - wm.willmore_functional(v, f)) < 1e-12
+
+
 def test_constraint_gradients_match_finite_differences():
     v, f = _radial_noise(level=1, amp=0.5)
     eps = 1e-6
