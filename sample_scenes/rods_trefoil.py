@@ -1,17 +1,28 @@
-"""Sample scene: a trefoil (overhand) knot in a rope pulled tight from both ends (course notes ch. 6 §9.2, Fig. 1).
+"""Sample scene: a trefoil knot tied in a rope and twisted until it jumps (course notes ch. 6 §9.2, Fig. 1).
 
-A loose open trefoil is tied in a 1.28 m soft rope (5 mm radius, E = 1 MPa): the standard trefoil
-``(sin t + 2 sin 2t, cos t − 2 cos 2t, −sin 3t)`` scaled to 3 cm, cut open at its outermost point and
-continued by two straight 25 cm tails leaving along the tip's tangent in the knot's plane, slightly outwards
-(so they cross nothing). Both ends are clamped 0.5 m apart at 0.7 m height; the right clamp moves 0.6 m to the
-right over the shot (``ddg_rod.pull_distance``, ramped) and the knot is pulled tight under gravity.
+The course's experiment: a loose trefoil (overhand) knot on a naturally straight, isotropic rod with both ends
+clamped — a large, almost circular loop joined to two tails by a braid region — is twisted at its ends; the
+knot's shape first changes smoothly and then jumps at a critical twist, for both directions of twist.
 
-Self-contact (``ddg_rod.self_collision``) is what keeps it a knot: the strands are frictionless capsules of
-the rod radius, and ``ddg_rod.contact_iterations = 16`` passes of the contact projection per round keep the
-pulled strands from slipping through each other while they slide (the default 4 passes suffice for loose
-contact; R1 measured the knot untying with them in a faster pull). 100 vertices, 20 substeps, 72 frames (3 s).
-The bake prints the smallest distance between non-adjacent rope edges over the shot (in rod radii: 2 is
-touching) and the knot's final size.
+Two identical ropes (1.12 m, 5 mm radius, E = 1 MPa, G = E/3, 80 vertices) each carry the loose knot of
+``_trefoil.open_trefoil`` (the standard trefoil scaled to 3 cm, cut open, 15 cm tails along ±x), both ends
+clamped with their material frames, gravity off (so the knot's own elasticity and contact set its shape) and
+self-contact on (``ddg_rod.self_collision``, ``contact_iterations = 16``, 20 substeps). For the first 1.5 s the
+knot relaxes untwisted while the end clamp moves ``PULL`` = 8 cm outwards (``pull_distance`` keyframed: the
+loop shrinks and the tails straighten); then the clamps turn in opposite directions (``twist_turns_start`` and
+``twist_turns`` keyframed linearly, ∓``TURNS``/2 each, 0.066 relative turn per frame) until they are
+``TURNS`` = 5.7 turns apart — the left rope twisted positively, the right one negatively.
+
+The bake prints, per rope, the writhe of the rope (closed far away, ``_trefoil.knot_writhe``) frame by frame
+around the jump, the largest frame-to-frame writhe change after the relaxation and how many times the median
+change it is, the twist at which it happens, and the smallest distance between strands over the shot (in rod
+radii: 2 = touching; a strand slipping through the other would also step the writhe by ±2). The picture is
+the frame just after the later of the two jumps.
+
+Measured (bake 34 s for 123 frames, 2-core machine at load ≈ 2): both knots relax to writhe −3.01; the positive
+one jumps between +4.90 and +4.97 turns (+0.45 in one frame, 211× the median change; +2.26 over frames
+104–113), the negative one between −4.18 and −4.24 turns (−0.28, 74×; −1.83 over frames 90–105); closest
+strands 1.92 radii over the shot.
 """
 
 import sys
@@ -24,14 +35,20 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 import _common  # noqa: E402
+# the knot geometry and shape measures (numpy only); RADIUS, open_trefoil and min_nonadjacent_distance are also
+# this module's public names (tests load them from here)
+from _trefoil import RADIUS, find_jump, knot_writhe, min_nonadjacent_distance, open_trefoil  # noqa: E402, F401
 
-FRAMES = 72
-N = 100
-RADIUS = 0.005
-KNOT_SCALE = 0.03
-TAIL = 0.25
-HEIGHT = 0.7
-PULL = 0.6
+FPS = 24
+N = 80
+TAIL = 0.15
+PULL = 0.08  # the end clamp moves this far along +x while the knot relaxes (m): the loop shrinks, tails show
+PULL_FRAMES = 24
+RELAX = 36  # frames of untwisted relaxation (the pull included) before the clamps turn
+TURNS = 5.7  # relative turns of the two clamps at the end of the ramp
+RAMP = 86  # frames of the twist ramp (0.066 turn per frame)
+FRAMES = RELAX + RAMP + 1
+GAP = 0.12  # between the two ropes' inner clamps once pulled (m)
 
 
 def material(name, rgb, roughness=0.5, metallic=0.0):
@@ -44,59 +61,7 @@ def material(name, rgb, roughness=0.5, metallic=0.0):
     return mat
 
 
-def _rotation(a, b):
-    """Rotation matrix (3, 3) taking the unit vector ``a`` to the unit vector ``b`` (not antiparallel)."""
-    v, c = np.cross(a, b), float(a @ b)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)
-
-
-def open_trefoil(scale=KNOT_SCALE, tail=TAIL, height=HEIGHT, gap=0.2, n_dense=3000):
-    """Points ``(k, 3)`` of a loose overhand knot: its tails run from x < 0 (start) to x > 0 (end) at ``z = height``
-    and the knot's plane faces −y (the camera)."""
-    t = np.linspace(0, 2 * np.pi, n_dense, endpoint=False)
-
-    def trefoil(u):
-        return np.c_[np.sin(u) + 2 * np.sin(2 * u), np.cos(u) - 2 * np.cos(2 * u), -np.sin(3 * u)]
-
-    t0 = t[int(np.argmax((trefoil(t)[:, :2] ** 2).sum(1)))]  # outermost point: cut the loop open there
-    q = trefoil(np.linspace(t0 + gap, t0 + 2 * np.pi - gap, n_dense)) * scale
-    tip = trefoil(np.array([t0 - 1e-4, t0, t0 + 1e-4]))
-    tangent = np.array([tip[2, 0] - tip[0, 0], tip[2, 1] - tip[0, 1], 0.0])  # in the shadow's plane
-    tangent /= np.linalg.norm(tangent)
-    outward = np.array([tip[1, 0], tip[1, 1], 0.0]) / np.linalg.norm(tip[1, :2])
-    outward -= (outward @ tangent) * tangent
-    # the tails leave along the tip's tangent (a supporting line of the knot's shadow), bent slightly outwards
-    d0 = tangent + 0.3 * outward  # the start (just past the tip) leaves ahead, the end behind
-    d1 = -tangent + 0.3 * outward
-    d0, d1 = d0 / np.linalg.norm(d0), d1 / np.linalg.norm(d1)
-    s = np.linspace(0, tail, 100)[1:, None]
-    pts = np.vstack([(q[0] + s * d0)[::-1], q, q[-1] + s * d1])
-    # turn the end-to-end chord to +x, then the knot's plane normal (z of the trefoil) about x towards −y
-    chord = (pts[-1] - pts[0]) / np.linalg.norm(pts[-1] - pts[0])
-    rot = _rotation(chord, np.array([1.0, 0.0, 0.0]))
-    n = rot @ np.array([0.0, 0.0, 1.0])
-    a = np.arctan2(n[2], n[1]) - np.arctan2(0.0, -1.0)
-    rx = np.array([[1, 0, 0], [0, np.cos(a), np.sin(a)], [0, -np.sin(a), np.cos(a)]])
-    pts = pts @ (rx @ rot).T
-    mid = 0.5 * (pts[0] + pts[-1])
-    return pts - mid + [0.0, 0.0, height]
-
-
-def min_nonadjacent_distance(x, exclude=2):
-    """Smallest distance (m) between edges of the polyline ``x`` (k, 3) that are ≥ ``exclude`` edges apart."""
-    a, b = np.triu_indices(len(x) - 1, exclude)
-    p0, p1, q0, q1 = x[a], x[a + 1], x[b], x[b + 1]
-    # segment–segment distance by dense sampling of one segment against the other's closest point
-    u = np.linspace(0.0, 1.0, 9)[:, None, None]
-    P = p0 + u * (p1 - p0)
-    dq = q1 - q0
-    t = np.clip(np.einsum("skj,kj->sk", P - q0, dq) / np.maximum(np.einsum("kj,kj->k", dq, dq), 1e-30), 0, 1)
-    Q = q0 + t[..., None] * dq
-    return float(np.linalg.norm(P - Q, axis=-1).min())
-
-
-def _common_fcurves(obj):
+def _fcurves(obj):
     """The F-curves of an object's action (legacy or slotted actions)."""
     act = obj.animation_data.action
     if hasattr(act, "fcurves") and len(act.fcurves):
@@ -109,77 +74,119 @@ def _common_fcurves(obj):
     return out
 
 
-def main():
-    args = _common.start(__doc__)
-    scene = bpy.context.scene
-    scene.render.fps = 24
-    scene.frame_start, scene.frame_end = 1, FRAMES
-    pts = open_trefoil()
-    curve = bpy.data.curves.new("Rope", type="CURVE")
+def twist_at(frame):
+    """Relative clamp turns (end minus start) at ``frame`` (linear ramp after the relaxation)."""
+    return TURNS * float(np.clip((frame - 1 - RELAX) / RAMP, 0.0, 1.0))
+
+
+def make_rope(scene, name, pts, sign, rgb):
+    curve = bpy.data.curves.new(name, type="CURVE")
     curve.dimensions = "3D"
     curve.bevel_depth = RADIUS
     curve.bevel_resolution = 3
     sp = curve.splines.new("POLY")
     sp.points.add(len(pts) - 1)
     sp.points.foreach_set("co", np.column_stack([pts, np.ones(len(pts))]).astype(np.float32).ravel())
-    curve.materials.append(material("Rope", (0.9, 0.45, 0.08), 0.6))
-    rope = bpy.data.objects.new("Rope", curve)
+    curve.materials.append(material(name, rgb, 0.6))
+    rope = bpy.data.objects.new(name, curve)
     scene.collection.objects.link(rope)
-    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     s = rope.ddg_rod
     s.enabled = True
     s.vertex_count = N
     s.radius = RADIUS
     s.clamp_start = s.clamp_end = True
+    s.use_gravity = False
     s.self_collision = True
-    s.contact_iterations = 16
-    s.damping = 1.0  # a slow, overdamped pull: the knot tightens instead of whipping
-    s.substeps = 20
-    s.pull_distance = PULL  # the end clamp moves PULL metres to the right, ramped over the shot
+    s.contact_iterations = 16  # the twisted braid presses the strands hard: 8 passes let them overlap to 1.4 r
+    s.damping = 0.15  # about critical for the knot's loop: it relaxes in a second and jumps freely
+    s.substeps = 20  # with 10 (and 8 passes) strands slip through each other past ~6 turns
+    # the two clamps turn in opposite directions, half the relative twist each, after RELAX still frames
+    for prop, half in (("twist_turns_start", -0.5 * sign * TURNS), ("twist_turns", 0.5 * sign * TURNS)):
+        setattr(s, prop, 0.0)
+        s.keyframe_insert(prop, frame=1 + RELAX)
+        setattr(s, prop, half)
+        s.keyframe_insert(prop, frame=1 + RELAX + RAMP)
+    s.pull_distance = 0.0
+    s.keyframe_insert("pull_distance", frame=1)
+    s.pull_distance = PULL
+    s.keyframe_insert("pull_distance", frame=1 + PULL_FRAMES)
+    for fc in _fcurves(rope):
+        for kp in fc.keyframe_points:
+            kp.interpolation = "LINEAR"
+    return rope
+
+
+def key_points(obj, frame):
+    kb = obj.data.shape_keys.key_blocks[f"ddg_rod_{frame:04d}"]
+    co = np.empty(3 * len(kb.data), np.float32)
+    kb.data.foreach_get("co", co)
+    return co.reshape(-1, 3).astype(float)
+
+
+def main():
+    args = _common.start(__doc__)
+    scene = bpy.context.scene
+    scene.render.fps = FPS
+    scene.frame_start, scene.frame_end = 1, FRAMES
+    pts = open_trefoil(tail=TAIL)
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    # side by side: the left rope's pulled span ends GAP/2 left of x = 0, the right one's starts GAP/2 right of it
+    offsets = (-0.5 * GAP - PULL - pts[-1, 0], 0.5 * GAP - pts[0, 0])
+    ropes = [make_rope(scene, "RopePositive", pts + [offsets[0], 0, 0], +1, (0.9, 0.45, 0.08)),
+             make_rope(scene, "RopeNegative", pts + [offsets[1], 0, 0], -1, (0.12, 0.45, 0.85))]
     for o in scene.objects:
-        o.select_set(o is rope)
-    bpy.context.view_layer.objects.active = rope
+        o.select_set(o in ropes)
+    bpy.context.view_layer.objects.active = ropes[0]
     t0 = time.perf_counter()
     if bpy.ops.object.ddg_rod_bake() != {"FINISHED"}:
         raise SystemExit("trefoil bake failed")
     bake_s = time.perf_counter() - t0
-    baked = bpy.data.objects["Rope_ddg_rod"]
-    keys = baked.data.shape_keys.key_blocks
-    closest = np.inf
-    for f in range(1, FRAMES + 1):
-        kb = keys[f"ddg_rod_{f:04d}"]
-        co = np.empty(3 * len(kb.data), np.float32)
-        kb.data.foreach_get("co", co)
-        co = co.reshape(-1, 3).astype(float)
-        closest = min(closest, min_nonadjacent_distance(co))
-        last = co
-    # the knot: the stretch of rope between the first and last sharply bent vertex (turning > 0.3 rad per vertex)
-    e = np.diff(last, axis=0)
-    e /= np.linalg.norm(e, axis=1)[:, None]
-    turn = np.arccos(np.clip(np.einsum("ij,ij->i", e[1:], e[:-1]), -1, 1))
-    bent = np.flatnonzero(turn[3:-3] > 0.3) + 4  # not the clamp's or the weld's own bend
-    knot = last[bent[0]:bent[-1] + 1] if len(bent) else last[:0]
-    size = np.ptp(knot, axis=0) if len(knot) else np.zeros(3)
-    center = knot.mean(axis=0) if len(knot) else last.mean(axis=0)
-    print(f"trefoil: rope {length:.3f} m, {N} vertices, bake {bake_s:.1f} s for {FRAMES} frames; closest non-adjacent "
-          f"edges {closest / RADIUS:.2f} rod radii over the shot; knot at the end: {len(knot)} sharply bent "
-          f"vertices, extent {np.round(size, 3)} m around z = {center[2]:.3f} m", flush=True)
+    print(f"trefoil: two ropes of {length:.3f} m, {N} vertices, {FRAMES} frames: bake {bake_s:.1f} s", flush=True)
+    after = []
+    for rope, sign in zip(ropes, (+1, -1)):
+        baked = bpy.data.objects[rope.name + "_ddg_rod"]
+        shapes = [key_points(baked, f) for f in range(1, FRAMES + 1)]
+        wr = np.array([knot_writhe(x) for x in shapes])
+        closest = np.array([min_nonadjacent_distance(x, exclude=3) for x in shapes]) / RADIUS
+        i, change, ratio = find_jump(wr, start=RELAX)
+        typical = np.median(np.abs(np.diff(wr[RELAX:])))
+        # the jump: the run of frames around the largest change whose changes exceed both 3× the typical one and a
+        # tenth of the largest, ending early where the writhe turns back (the snap overshoots and rings)
+        dw = np.diff(wr)
+        d, small = np.abs(dw), max(3 * typical, 0.1 * change)
+        first = next((k for k in range(i, RELAX, -1) if d[k - 1] < small), RELAX)  # frame index where it starts
+        last = next((k for k in range(i + 1, len(d)) if d[k] < small or dw[k] * dw[i] < 0), len(d))  # it is over
+        after.append(last + 1)
+        print(f"{rope.name} ({sign:+d}): writhe {wr[0]:+.2f} at the start, {wr[RELAX]:+.2f} after relaxing, "
+              f"{wr[-1]:+.2f} at {twist_at(FRAMES) * sign:+.2f} turns", flush=True)
+        for f in range(max(first - 3, 0), min(last + 3, FRAMES)):
+            print(f"  frame {f + 1:3d}  twist {twist_at(f + 1) * sign:+.3f} turns  writhe {wr[f]:+.3f}  "
+                  f"closest strands {closest[f]:.2f} r", flush=True)
+        print(f"  JUMP at twist {twist_at(i + 1) * sign:+.3f} → {twist_at(i + 2) * sign:+.3f} turns (frames {i + 1}–{i + 2}): "
+              f"writhe changes by {wr[i + 1] - wr[i]:+.3f} in one frame, {ratio:.0f}× the median change "
+              f"{typical:.4f}; the fast stretch (frames {first + 1}–{last + 1}, twist {twist_at(first + 1) * sign:+.2f} → "
+              f"{twist_at(last + 1) * sign:+.2f}) moves it {wr[last] - wr[first]:+.2f}. Closest strands over the shot "
+              f"{closest.min():.2f} r, at the end {closest[-1]:.2f} r (2 = touching)", flush=True)
+    frame = min(max(after), FRAMES)
     clamp_mat = material("Clamp", (0.15, 0.15, 0.17), 0.4)
-    for end, x in ((0, pts[0, 0] - 0.02), (1, pts[-1, 0] + 0.02)):  # clamp blocks; the right one moves with the pull
-        bpy.ops.mesh.primitive_cube_add(size=1, location=(x, 0, HEIGHT), scale=(0.04, 0.04, 0.04))
-        block = bpy.context.object
-        block.data.materials.append(clamp_mat)
-        if end:
-            block.keyframe_insert("location", frame=1)
-            block.location.x += PULL
-            block.keyframe_insert("location", frame=FRAMES)
-            for fc in _common_fcurves(block):
-                for kp in fc.keyframe_points:
-                    kp.interpolation = "LINEAR"
+    for off in offsets:  # clamp blocks; the right one of each rope moves with the pull
+        for end, x in ((0, pts[0, 0] - 0.015), (1, pts[-1, 0] + 0.015)):
+            bpy.ops.mesh.primitive_cube_add(size=1, location=(x + off, 0, pts[0, 2]), scale=(0.03, 0.04, 0.04))
+            block = bpy.context.object
+            block.data.materials.append(clamp_mat)
+            if end:
+                block.keyframe_insert("location", frame=1)
+                block.location.x += PULL
+                block.keyframe_insert("location", frame=1 + PULL_FRAMES)
+                for fc in _fcurves(block):
+                    for kp in fc.keyframe_points:
+                        kp.interpolation = "LINEAR"
+    z = pts[0, 2] - 0.05
     _common.ground(scene, z=0.0)
-    _common.studio(scene, camera_location=(center[0] + 0.08, center[1] - 0.42, center[2] + 0.1), target=tuple(center), lens=50,
+    _common.studio(scene, camera_location=(0.0, -1.45, z + 0.3), target=(0.0, 0.0, z), lens=50,
                    samples=args.samples, resolution=args.resolution)
-    _common.finish(scene, args.out, "rods_trefoil", frame=FRAMES)
+    print(f"rendering frame {frame} (just after the later jump)", flush=True)
+    _common.finish(scene, args.out, "rods_trefoil", frame=frame)
 
 
 if __name__ == "__main__":
