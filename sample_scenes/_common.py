@@ -130,3 +130,27 @@ def finish(scene, out_dir, stem, frame=None):
 
 def deg(x):
     return math.radians(x)
+
+
+def material(name, rgb, roughness=0.5, metallic=0.0):
+    """A Principled BSDF material of one colour."""
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    bsdf = mat.node_tree.nodes["Principled BSDF"]
+    bsdf.inputs["Base Color"].default_value = (*rgb, 1)
+    bsdf.inputs["Roughness"].default_value = roughness
+    bsdf.inputs["Metallic"].default_value = metallic
+    return mat
+
+
+def action_fcurves(obj):
+    """The F-curves of an object's action (legacy actions, or the channel bags of slotted ones)."""
+    act = obj.animation_data.action
+    if hasattr(act, "fcurves") and len(act.fcurves):
+        return list(act.fcurves)
+    out = []
+    for layer in getattr(act, "layers", []):
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                out.extend(bag.fcurves)
+    return out

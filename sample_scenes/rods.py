@@ -24,16 +24,6 @@ FRAMES = 36
 RENDER_FRAME = 22
 
 
-def material(name, rgb, roughness=0.5, metallic=0.0):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Base Color"].default_value = (*rgb, 1)
-    bsdf.inputs["Roughness"].default_value = roughness
-    bsdf.inputs["Metallic"].default_value = metallic
-    return mat
-
-
 def poly_curve(name, points, *, cyclic=False, bevel=0.0, extrude=0.0, mat=None):
     curve = bpy.data.curves.new(name, type="CURVE")
     curve.dimensions = "3D"
@@ -81,8 +71,8 @@ def main():
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, FRAMES
     scene.render.fps = 24
-    steel = material("Steel", (0.55, 0.56, 0.58), 0.3, 1.0)
-    wood = material("Wood", (0.35, 0.2, 0.1), 0.6)
+    steel = _common.material("Steel", (0.55, 0.56, 0.58), 0.3, 1.0)
+    wood = _common.material("Wood", (0.35, 0.2, 0.1), 0.6)
 
     # --- ropes on a bar
     bar_z = 2.0
@@ -92,7 +82,7 @@ def main():
                                                (-2.1, "Cable", (0.1, 0.35, 0.8), 2e7, 0.008),
                                                (-1.4, "Cord", (0.85, 0.7, 0.15), 3e6, 0.005)]):
         start = np.array([x0, 0.0, bar_z])
-        obj = poly_curve(name, [start, start + [1.3, 0, 0]], bevel=r, mat=material(name, rgb, 0.7))
+        obj = poly_curve(name, [start, start + [1.3, 0, 0]], bevel=r, mat=_common.material(name, rgb, 0.7))
         s = obj.ddg_rod
         s.enabled = True
         s.vertex_count = 40
@@ -110,7 +100,7 @@ def main():
     cylinder("Post R", (1.0, 0, 0), (1.0, 0, 1.6), 0.03, wood)
     s_ = np.linspace(0, 1, 30)
     ribbon_pts = np.c_[-0.5 + 1.5 * s_, 0 * s_, 1.6 - 0.45 * np.sin(np.pi * s_)]
-    ribbon = poly_curve("Ribbon", ribbon_pts, extrude=0.04, mat=material("Ribbon", (0.1, 0.6, 0.35), 0.45))
+    ribbon = poly_curve("Ribbon", ribbon_pts, extrude=0.04, mat=_common.material("Ribbon", (0.1, 0.6, 0.35), 0.45))
     s = ribbon.ddg_rod
     s.enabled = True
     s.vertex_count = 30

@@ -37,15 +37,6 @@ PULL = 0.6 * LENGTH
 HEIGHT = 0.25
 
 
-def material(name, rgb, roughness=0.5):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Base Color"].default_value = (*rgb, 1)
-    bsdf.inputs["Roughness"].default_value = roughness
-    return mat
-
-
 def ribbon_shapes(n=N, length=LENGTH, coil_radius=COIL_RADIUS, wobble=WOBBLE):
     """``(rest (n, 3), start (n, 3))``: the flat rest coil (xy plane, starting along +x; a 1e-4 rise per metre keeps
     its overlapping turns from sharing points) and the straight start with the rest coil's edge lengths, wobbled by a
@@ -109,7 +100,7 @@ def main():
     rest_obj.hide_render = True
     rest_obj.hide_viewport = True
     ribbon = poly_curve("Ribbon", start, extrude=HALF_WIDTH, bevel=0.0015,
-                        mat=material("Ribbon", (0.85, 0.2, 0.35), 0.4))
+                        mat=_common.material("Ribbon", (0.85, 0.2, 0.35), 0.4))
     s = ribbon.ddg_rod
     s.enabled = True
     s.vertex_count = N
@@ -144,7 +135,7 @@ def main():
     print(f"last frame: mean torsion {t1:+.1f} 1/m on the left half, {t2:+.1f} 1/m on the right half "
           f"(opposite hands: {np.sign(t1) != np.sign(t2)}); perversion at {mid:.2f} of the length; "
           f"clamps {co[-1, 0] - co[0, 0]:.3f} m apart", flush=True)
-    clamp_mat = material("Clamp", (0.15, 0.15, 0.17), 0.4)
+    clamp_mat = _common.material("Clamp", (0.15, 0.15, 0.17), 0.4)
     for x, moving in ((start[0, 0] - 0.015, False), (start[-1, 0] + 0.015, True)):
         bpy.ops.mesh.primitive_cube_add(size=1, location=(x, 0, HEIGHT), scale=(0.03, 0.04, 0.04))
         cube = bpy.context.object

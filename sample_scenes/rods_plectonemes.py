@@ -23,15 +23,6 @@ TURNS = 8.0
 N = 80
 
 
-def material(name, rgb, roughness=0.5):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Base Color"].default_value = (*rgb, 1)
-    bsdf.inputs["Roughness"].default_value = roughness
-    return mat
-
-
 def main():
     args = _common.start(__doc__)
     scene = bpy.context.scene
@@ -51,7 +42,7 @@ def main():
     sp = curve.splines.new("POLY")
     sp.points.add(len(pts) - 1)
     sp.points.foreach_set("co", np.column_stack([pts, np.ones(len(pts))]).astype(np.float32).ravel())
-    curve.materials.append(material("Rope", (0.85, 0.35, 0.1), 0.6))
+    curve.materials.append(_common.material("Rope", (0.85, 0.35, 0.1), 0.6))
     rope = bpy.data.objects.new("Rope", curve)
     scene.collection.objects.link(rope)
     length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
@@ -86,7 +77,7 @@ def main():
           f"{(tilt[-1] - tilt[0]) / (2 * np.pi):.2f} of {TURNS} turns (the rest became writhe)", flush=True)
     for x in (-0.04, 0.04):  # the clamp blocks
         bpy.ops.mesh.primitive_cube_add(size=1, location=(x, 0, 1.03), scale=(0.03, 0.05, 0.05))
-        bpy.context.object.data.materials.append(material("Clamp", (0.15, 0.15, 0.17), 0.4))
+        bpy.context.object.data.materials.append(_common.material("Clamp", (0.15, 0.15, 0.17), 0.4))
     _common.ground(scene, z=0.0)
     _common.studio(scene, camera_location=(0.5, -1.35, 0.85), target=(0, 0, 0.76), lens=45,
                    samples=args.samples, resolution=args.resolution)

@@ -51,29 +51,6 @@ FRAMES = RELAX + RAMP + 1
 GAP = 0.12  # between the two ropes' inner clamps once pulled (m)
 
 
-def material(name, rgb, roughness=0.5, metallic=0.0):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Base Color"].default_value = (*rgb, 1)
-    bsdf.inputs["Roughness"].default_value = roughness
-    bsdf.inputs["Metallic"].default_value = metallic
-    return mat
-
-
-def _fcurves(obj):
-    """The F-curves of an object's action (legacy or slotted actions)."""
-    act = obj.animation_data.action
-    if hasattr(act, "fcurves") and len(act.fcurves):
-        return list(act.fcurves)
-    out = []
-    for layer in getattr(act, "layers", []):
-        for strip in layer.strips:
-            for bag in strip.channelbags:
-                out.extend(bag.fcurves)
-    return out
-
-
 def twist_at(frame):
     """Relative clamp turns (end minus start) at ``frame`` (linear ramp after the relaxation)."""
     return TURNS * float(np.clip((frame - 1 - RELAX) / RAMP, 0.0, 1.0))
@@ -87,7 +64,7 @@ def make_rope(scene, name, pts, sign, rgb):
     sp = curve.splines.new("POLY")
     sp.points.add(len(pts) - 1)
     sp.points.foreach_set("co", np.column_stack([pts, np.ones(len(pts))]).astype(np.float32).ravel())
-    curve.materials.append(material(name, rgb, 0.6))
+    curve.materials.append(_common.material(name, rgb, 0.6))
     rope = bpy.data.objects.new(name, curve)
     scene.collection.objects.link(rope)
     s = rope.ddg_rod
@@ -110,7 +87,7 @@ def make_rope(scene, name, pts, sign, rgb):
     s.keyframe_insert("pull_distance", frame=1)
     s.pull_distance = PULL
     s.keyframe_insert("pull_distance", frame=1 + PULL_FRAMES)
-    for fc in _fcurves(rope):
+    for fc in _common.action_fcurves(rope):
         for kp in fc.keyframe_points:
             kp.interpolation = "LINEAR"
     return rope
@@ -168,7 +145,7 @@ def main():
               f"{twist_at(last + 1) * sign:+.2f}) moves it {wr[last] - wr[first]:+.2f}. Closest strands over the shot "
               f"{closest.min():.2f} r, at the end {closest[-1]:.2f} r (2 = touching)", flush=True)
     frame = min(max(after), FRAMES)
-    clamp_mat = material("Clamp", (0.15, 0.15, 0.17), 0.4)
+    clamp_mat = _common.material("Clamp", (0.15, 0.15, 0.17), 0.4)
     for off in offsets:  # clamp blocks; the right one of each rope moves with the pull
         for end, x in ((0, pts[0, 0] - 0.015), (1, pts[-1, 0] + 0.015)):
             bpy.ops.mesh.primitive_cube_add(size=1, location=(x + off, 0, pts[0, 2]), scale=(0.03, 0.04, 0.04))
@@ -178,7 +155,7 @@ def main():
                 block.keyframe_insert("location", frame=1)
                 block.location.x += PULL
                 block.keyframe_insert("location", frame=1 + PULL_FRAMES)
-                for fc in _fcurves(block):
+                for fc in _common.action_fcurves(block):
                     for kp in fc.keyframe_points:
                         kp.interpolation = "LINEAR"
     z = pts[0, 2] - 0.05

@@ -35,29 +35,6 @@ N = 100
 PULL = 0.6
 
 
-def material(name, rgb, roughness=0.5, metallic=0.0):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Base Color"].default_value = (*rgb, 1)
-    bsdf.inputs["Roughness"].default_value = roughness
-    bsdf.inputs["Metallic"].default_value = metallic
-    return mat
-
-
-def _common_fcurves(obj):
-    """The F-curves of an object's action (legacy or slotted actions)."""
-    act = obj.animation_data.action
-    if hasattr(act, "fcurves") and len(act.fcurves):
-        return list(act.fcurves)
-    out = []
-    for layer in getattr(act, "layers", []):
-        for strip in layer.strips:
-            for bag in strip.channelbags:
-                out.extend(bag.fcurves)
-    return out
-
-
 def main():
     args = _common.start(__doc__)
     scene = bpy.context.scene
@@ -71,7 +48,7 @@ def main():
     sp = curve.splines.new("POLY")
     sp.points.add(len(pts) - 1)
     sp.points.foreach_set("co", np.column_stack([pts, np.ones(len(pts))]).astype(np.float32).ravel())
-    curve.materials.append(material("Rope", (0.9, 0.45, 0.08), 0.6))
+    curve.materials.append(_common.material("Rope", (0.9, 0.45, 0.08), 0.6))
     rope = bpy.data.objects.new("Rope", curve)
     scene.collection.objects.link(rope)
     length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
@@ -113,7 +90,7 @@ def main():
     print(f"trefoil: rope {length:.3f} m, {N} vertices, bake {bake_s:.1f} s for {FRAMES} frames; closest non-adjacent "
           f"edges {closest / RADIUS:.2f} rod radii over the shot; knot at the end: {len(knot)} sharply bent "
           f"vertices, extent {np.round(size, 3)} m around z = {center[2]:.3f} m", flush=True)
-    clamp_mat = material("Clamp", (0.15, 0.15, 0.17), 0.4)
+    clamp_mat = _common.material("Clamp", (0.15, 0.15, 0.17), 0.4)
     for end, x in ((0, pts[0, 0] - 0.02), (1, pts[-1, 0] + 0.02)):  # clamp blocks; the right one moves with the pull
         bpy.ops.mesh.primitive_cube_add(size=1, location=(x, 0, HEIGHT), scale=(0.04, 0.04, 0.04))
         block = bpy.context.object
@@ -122,7 +99,7 @@ def main():
             block.keyframe_insert("location", frame=1)
             block.location.x += PULL
             block.keyframe_insert("location", frame=FRAMES)
-            for fc in _common_fcurves(block):
+            for fc in _common.action_fcurves(block):
                 for kp in fc.keyframe_points:
                     kp.interpolation = "LINEAR"
     _common.ground(scene, z=0.0)

@@ -36,16 +36,6 @@ BOB_RADIUS = float(np.sqrt(2 * BOB_INERTIA / BOB_MASS))  # a solid disc: I = m r
 K_SPRING, KAPPA = 75.09, 0.1379  # N/m, N·m/rad measured statically by benchmarks/wilberforce.py
 
 
-def material(name, rgb, roughness=0.5, metallic=0.0):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Base Color"].default_value = (*rgb, 1)
-    bsdf.inputs["Roughness"].default_value = roughness
-    bsdf.inputs["Metallic"].default_value = metallic
-    return mat
-
-
 def spring_points():
     s = np.linspace(0.0, TURNS, TURNS * PER_TURN + 1)
     return np.c_[RADIUS * np.cos(2 * np.pi * s), RADIUS * np.sin(2 * np.pi * s), TOP - PITCH * s]
@@ -76,19 +66,19 @@ def main():
     sp = curve.splines.new("POLY")
     sp.points.add(len(pts) - 1)
     sp.points.foreach_set("co", np.column_stack([pts, np.ones(len(pts))]).astype(np.float32).ravel())
-    curve.materials.append(material("Steel", (0.75, 0.76, 0.8), 0.25, 1.0))
+    curve.materials.append(_common.material("Steel", (0.75, 0.76, 0.8), 0.25, 1.0))
     spring = bpy.data.objects.new("Spring", curve)
     scene.collection.objects.link(spring)
     # the bob: a brass disc on the axis just below the spring's end (its welded end leg)
     bpy.ops.mesh.primitive_cylinder_add(vertices=48, radius=BOB_RADIUS, depth=0.03, location=(0, 0, pts[-1, 2] - 0.02))
     bob = bpy.context.object
     bob.name = "Bob"
-    bob.data.materials.append(material("Brass", (0.8, 0.55, 0.2), 0.3, 1.0))
+    bob.data.materials.append(_common.material("Brass", (0.8, 0.55, 0.2), 0.3, 1.0))
     # a white mark on the disc's rim so the twisting shows
     bpy.ops.mesh.primitive_cube_add(size=1, location=(BOB_RADIUS, 0, pts[-1, 2] - 0.02), scale=(0.012, 0.012, 0.032))
     mark = bpy.context.object
     mark.name = "Bob Mark"
-    mark.data.materials.append(material("Mark", (0.9, 0.9, 0.9), 0.5))
+    mark.data.materials.append(_common.material("Mark", (0.9, 0.9, 0.9), 0.5))
     mark.parent = bob
     mark.matrix_parent_inverse = bob.matrix_world.inverted()
     s = spring.ddg_rod
@@ -135,7 +125,7 @@ def main():
     render_frame = 1 + int(round(tw[i_max] * scene.render.fps))
     # ceiling block at the clamp
     bpy.ops.mesh.primitive_cube_add(size=1, location=(RADIUS, 0, TOP + 0.02), scale=(0.16, 0.16, 0.03))
-    bpy.context.object.data.materials.append(material("Clamp", (0.15, 0.15, 0.17), 0.4))
+    bpy.context.object.data.materials.append(_common.material("Clamp", (0.15, 0.15, 0.17), 0.4))
     _common.ground(scene, z=0.0)
     _common.studio(scene, camera_location=(0.6, -1.25, 0.62), target=(0.0, 0, 0.43), lens=50,
                    samples=args.samples, resolution=args.resolution)
