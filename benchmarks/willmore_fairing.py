@@ -72,7 +72,7 @@ import trimesh  # noqa: E402
 
 from solvers import geometry as geo  # noqa: E402
 from solvers import measures  # noqa: E402
-from solvers.mesh_checks import MeshError, edge_face_incidence, validate_triangle_mesh  # noqa: E402
+from solvers.mesh_checks import edge_face_incidence, validate_triangle_mesh  # noqa: E402
 from solvers import patch_remesh as pr  # noqa: E402
 from solvers import willmore as wm  # noqa: E402
 
@@ -205,38 +205,11 @@ def fan_cap(level=4, cap_degrees=30.0):
     while nxt[loop[-1]] != loop[0]:
         loop.append(nxt[loop[-1]])
     loop = np.array(loop)
-    n_rim = len(loop)
     centre = v[loop].mean(axis=0)
     n_rings = max(2, int(round(np.linalg.norm(v[loop] - centre, axis=1).mean() / geo.mean_edge_length(v, f))))
-    rings, pts, nxt_index = [loop], [], len(v)
-    for k in range(1, n_rings):
-        s = (n_rings - k) / n_rings
-        pts.append(centre + s * (v[loop] - centre))
-        rings.append(np.arange(nxt_index, nxt_index + n_rim))
-        nxt_index += n_rim
-    pts.append(centre[None])
-    x = np.vstack([v] + pts)
-    new = []
-    for a, b in zip(rings[:-1], rings[1:]):
-        a1, b1 = np.roll(a, -1), np.roll(b, -1)
-        new += [np.stack([a, a1, b], 1), np.stack([a1, b1, b], 1)]
-    last = rings[-1]
-    new.append(np.stack([last, np.roll(last, -1), np.full(n_rim, nxt_index)], 1))
-    patch = np.vstack(new)
-    # orient the patch like the surrounding mesh (the rim half-edges must run opposite ways)
-    faces = np.vstack([keep, patch])
-    try:
-        validate_triangle_mesh(x, faces)
-    except MeshError:
-        faces = np.vstack([keep, patch[:, ::-1]])
-        validate_triangle_mesh(x, faces)
-    used = np.zeros(len(x), bool)
-    used[faces.ravel()] = True
-    remap = -np.ones(len(x), np.int64)
-    remap[used] = np.arange(used.sum())
-    free = np.zeros(used.sum(), bool)
-    free[remap[len(v):]] = True
-    return x[used], remap[faces], free
+    x, faces, free = pr.fill_hole_with_rings(v, keep, loop, n_rings)
+    validate_triangle_mesh(x, faces)
+    return x, faces, free
 
 
 # --- Blender smoothers -------------------------------------------------------------------

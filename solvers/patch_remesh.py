@@ -50,7 +50,7 @@ import scipy.sparse as sp
 
 from .mesh_checks import validate_triangle_mesh
 
-__all__ = ["PatchRemesh", "remesh_patch", "patch_needs_remesh", "flip_patch_edges", "patch_face_mask", "min_patch_angle",
+__all__ = ["PatchRemesh", "fill_hole_with_rings", "remesh_patch", "patch_needs_remesh", "flip_patch_edges", "patch_face_mask", "min_patch_angle",
            "RemeshedPatchFairing"]
 
 
@@ -141,6 +141,50 @@ def _corner_angles(x, tris):
         v = p[:, (k + 2) % 3] - p[:, k]
         out[:, k] = np.arctan2(np.linalg.norm(_cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
     return out
+
+
+def fill_hole_with_rings(vertices, faces, loop, n_rings=1):
+    """Fill the hole bounded by ``loop`` with a flat polar fan, oriented like the mesh.
+
+    ``n_rings − 1`` rings of ``len(loop)`` vertices shrink linearly from the rim to a centre vertex at
+    the rim's centroid (``n_rings = 1``: a one-vertex fan, what Blender's Fill + Poke makes). Vertices
+    that no face uses (e.g. those of a removed cap) are dropped.
+
+    Parameters: ``vertices`` ``(n, 3)``, ``faces`` ``(m, 3)`` with a hole, ``loop`` ``(k,)`` its rim
+    vertices in order, ``n_rings`` ≥ 1. Returns ``(positions (n', 3), faces (m', 3), filled (n',) bool)``
+    with ``filled`` marking the new vertices.
+    """
+    v = np.asarray(vertices, float)
+    keep = np.asarray(faces, np.int64)
+    loop = np.asarray(loop, np.int64)
+    n_rim = len(loop)
+    centre = v[loop].mean(axis=0)
+    rings, pts, next_index = [loop], [], len(v)
+    for k in range(1, int(n_rings)):
+        pts.append(centre + (n_rings - k) / n_rings * (v[loop] - centre))
+        rings.append(np.arange(next_index, next_index + n_rim))
+        next_index += n_rim
+    pts.append(centre[None])
+    x = np.vstack([v] + pts)
+    new = []
+    for a, b in zip(rings[:-1], rings[1:]):
+        a1, b1 = np.roll(a, -1), np.roll(b, -1)
+        new += [np.stack([a, a1, b], 1), np.stack([a1, b1, b], 1)]
+    last = rings[-1]
+    new.append(np.stack([last, np.roll(last, -1), np.full(n_rim, next_index)], 1))
+    patch = np.vstack(new)
+    # the patch runs the rim loop → loop[1]; the mesh must run it the other way
+    he = keep[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    if np.any((he[:, 0] == loop[0]) & (he[:, 1] == loop[1])):
+        patch = patch[:, ::-1]
+    all_faces = np.vstack([keep, patch])
+    used = np.zeros(len(x), bool)
+    used[all_faces.ravel()] = True
+    remap = np.full(len(x), -1, np.int64)
+    remap[used] = np.arange(used.sum())
+    filled = np.zeros(int(used.sum()), bool)
+    filled[remap[len(v):]] = True
+    return x[used], remap[all_faces], filled
 
 
 def min_patch_angle(vertices, faces, patch_faces=None) -> float:

@@ -35,36 +35,9 @@ def _fan(n_rings=1):
     """The hole filled flat by ``n_rings`` rings of the rim's vertex count around the rim's centroid
     (1: a one-vertex fan). Returns (positions, triangles, free)."""
     v, keep, loop = _holed_icosphere()
-    n_rim = len(loop)
-    centre = v[loop].mean(axis=0)
-    rings, pts, nxt_index = [loop], [], len(v)
-    for k in range(1, n_rings):
-        s = (n_rings - k) / n_rings
-        pts.append(centre + s * (v[loop] - centre))
-        rings.append(np.arange(nxt_index, nxt_index + n_rim))
-        nxt_index += n_rim
-    pts.append(centre[None])
-    x = np.vstack([v] + pts)
-    new = []
-    for a, b in zip(rings[:-1], rings[1:]):
-        a1, b1 = np.roll(a, -1), np.roll(b, -1)
-        new += [np.stack([a, a1, b], 1), np.stack([a1, b1, b], 1)]
-    last = rings[-1]
-    new.append(np.stack([last, np.roll(last, -1), np.full(n_rim, nxt_index)], 1))
-    patch = np.vstack(new)
-    faces = np.vstack([keep, patch])
-    try:
-        validate_triangle_mesh(x, faces)
-    except Exception:
-        faces = np.vstack([keep, patch[:, ::-1]])
-        validate_triangle_mesh(x, faces)
-    used = np.zeros(len(x), bool)
-    used[faces.ravel()] = True
-    remap = -np.ones(len(x), np.int64)
-    remap[used] = np.arange(used.sum())
-    free = np.zeros(used.sum(), bool)
-    free[remap[len(v):]] = True
-    return x[used], remap[faces], free
+    x, faces, free = pr.fill_hole_with_rings(v, keep, loop, n_rings)
+    validate_triangle_mesh(x, faces)
+    return x, faces, free
 
 
 FANS = {"one_vertex": 1, "polar": 7}  # 7 rings: about one per edge length
@@ -224,3 +197,18 @@ def test_needs_remesh_flags_fans_not_even_patches():
     # one long edge (a vertex pulled far out) is enough
     x[np.flatnonzero(cap)[0]] *= 1.3
     assert pr.patch_needs_remesh(x, f, cap)
+
+
+@pytest.mark.parametrize("n_rings", [1, 3])
+@pytest.mark.parametrize("reverse", [False, True])
+def test_fill_hole_with_rings_closes_the_hole_consistently_oriented(n_rings, reverse):
+    v, keep, loop = _holed_icosphere()
+    x, faces, filled = pr.fill_hole_with_rings(v, keep, loop[::-1] if reverse else loop, n_rings)
+    validate_triangle_mesh(x, faces)  # manifold, consistently oriented, no zero areas
+    _, _, counts = edge_face_incidence(faces)
+    assert (counts == 2).all()  # closed again
+    assert filled.sum() == (n_rings - 1) * len(loop) + 1
+    kept = np.unique(keep)
+    assert np.array_equal(x[~filled], v[kept])  # the old vertices, in order, unmoved
+    centre = x[filled][-1]
+    assert np.allclose(centre, v[loop].mean(axis=0))
