@@ -20,7 +20,13 @@ def _uv(mesh, name):
 def _quality(addon_module, obj, name=LAYER, face_mask=None):
     """Quality of UV map ``name`` over the loop triangles (optionally of some polygons only)."""
     q = addon_module("solvers.conformal.quality")
-    me = obj.data
+    co, tv, tl, tp = _loop_triangles(obj.data)
+    keep = np.ones(len(tp), bool) if face_mask is None else face_mask[tp]
+    return q.uv_quality(co[tv[keep]], _uv(obj.data, name)[tl[keep]])
+
+
+def _loop_triangles(me):
+    """``(positions (n, 3), triangle vertices (t, 3), triangle loops (t, 3), triangle polygons (t,))``."""
     me.calc_loop_triangles()
     t = len(me.loop_triangles)
     tl = np.empty(3 * t, np.int32)
@@ -31,9 +37,7 @@ def _quality(addon_module, obj, name=LAYER, face_mask=None):
     me.loop_triangles.foreach_get("polygon_index", tp)
     co = np.empty(3 * len(me.vertices), np.float32)
     me.vertices.foreach_get("co", co)
-    tl, tv, co = tl.reshape(-1, 3), tv.reshape(-1, 3), co.reshape(-1, 3).astype(float)
-    keep = np.ones(t, bool) if face_mask is None else face_mask[tp]
-    return q.uv_quality(co[tv[keep]], _uv(me, name)[tl[keep]])
+    return co.reshape(-1, 3).astype(float), tv.reshape(-1, 3), tl.reshape(-1, 3), tp
 
 
 def _edit_all(obj=None):
@@ -301,19 +305,10 @@ def _expected_face_distortion(addon_module, obj, face_mask):
     """Per-polygon σ1/σ2 and centred log(A_uv/A_3D) from the UV map as stored, by quality.py's formulas."""
     q = addon_module("solvers.conformal.quality")
     me = obj.data
-    me.calc_loop_triangles()
-    t = len(me.loop_triangles)
-    tl = np.empty(3 * t, np.int32)
-    me.loop_triangles.foreach_get("loops", tl)
-    tv = np.empty(3 * t, np.int32)
-    me.loop_triangles.foreach_get("vertices", tv)
-    tp = np.empty(t, np.int32)
-    me.loop_triangles.foreach_get("polygon_index", tp)
-    co = np.empty(3 * len(me.vertices), np.float32)
-    me.vertices.foreach_get("co", co)
+    co, tv, tl, tp = _loop_triangles(me)
     keep = face_mask[tp]
-    tl, tv, tp = tl.reshape(-1, 3)[keep], tv.reshape(-1, 3)[keep], tp[keep]
-    d = q.triangle_distortion(co.reshape(-1, 3).astype(float)[tv], _uv(me, LAYER)[tl])
+    tl, tv, tp = tl[keep], tv[keep], tp[keep]
+    d = q.triangle_distortion(co[tv], _uv(me, LAYER)[tl])
     w = d.area3d
     dev = d.log_area - np.sum(w * d.log_area) / w.sum()  # one island
     n = len(me.polygons)
