@@ -61,6 +61,16 @@ FRAME_LIMIT = 9999  # names carry 4 digits: frames 0 … 9999
 FIELDS = ("density", "temperature")
 
 
+def _replace_point_attribute(attributes, name, data_type, values):
+    """(Re)create the POINT attribute ``name`` of the add-on's output mesh and fill it with ``values``
+    (FLOAT: ``(n,)``; FLOAT_VECTOR: ``(3n,)``). A re-bake replaces the frame's old attribute."""
+    old = attributes.get(name)
+    if old is not None:
+        attributes.remove(old)
+    key = "value" if data_type == "FLOAT" else "vector"
+    attributes.new(name=name, type=data_type, domain="POINT").data.foreach_set(key, values)
+
+
 def frame_attribute(field: str, frame: int) -> str:
     """``'density_0001'``: the attribute holding ``field`` at absolute frame ``frame``."""
     return f"{field}_{int(frame):04d}"
@@ -576,11 +586,7 @@ class SmokeVolumeWriter:
             values = np.ascontiguousarray(data[field], np.float32).ravel()
             if len(values) != len(self.points):
                 raise ValueError(f"frame {frame}: {len(values)} {field} values for {len(self.points)} sample points")
-            name = frame_attribute(field, frame)
-            old = attrs.get(name)
-            if old is not None:
-                attrs.remove(old)
-            attrs.new(name=name, type="FLOAT", domain="POINT").data.foreach_set("value", values)
+            _replace_point_attribute(attrs, frame_attribute(field, frame), "FLOAT", values)
         self.frames.append(int(frame))
 
     def finish(self) -> list[int]:
@@ -667,11 +673,7 @@ class SurfaceDyeWriter:
         if len(values) != len(self.vertices):
             raise ValueError(f"frame {frame}: dye for {len(values)} vertices, the surface has {len(self.vertices)}")
         attrs = self.obj.data.attributes
-        name = frame_attribute("dye", frame)
-        old = attrs.get(name)
-        if old is not None:
-            attrs.remove(old)
-        attrs.new(name=name, type="FLOAT_VECTOR", domain="POINT").data.foreach_set("vector", values.ravel())
+        _replace_point_attribute(attrs, frame_attribute("dye", frame), "FLOAT_VECTOR", values.ravel())
         self.frames.append(int(frame))
 
     def finish(self) -> list[int]:
