@@ -1,6 +1,6 @@
 """Willmore fairing against Blender's smoothers and implicit cotan-Laplacian smoothing (ch. 5 §7).
 
-    .venv/bin/python benchmarks/willmore_fairing.py [--quick]
+    .venv/bin/python benchmarks/willmore_fairing.py [--quick] [--only operator,hole,…]
 
 Everything runs in one process, so every ratio compares numbers measured on
 the same machine at the same time (timings: best of three runs, wall clock
@@ -13,7 +13,10 @@ recorded before and after). Bars of issue 5:
   one-time setup and factorisation;
 * ``scaling`` — a noisy 45,000-triangle torus (16 steps), a 81,920-triangle
   icosphere (time per step) and the 99,938-face Nefertiti scan (10 steps
-  including everything: bar < 3 s);
+  including everything in the solver);
+* ``operator`` — the same Nefertiti scan through the add-on,
+  ``bpy.ops.object.ddg_willmore_fair(steps=10)``, wall time of the whole
+  operator (the issue's bar: < 3 s; needs ``make build``);
 * ``vs_laplacian`` — 10 fairing steps including setup and factorisation
   against 10 implicit cotan-Laplacian smoothing steps ``(M + hL) x' = M x``
   that reassemble and refactorise every step, same h (bar: ratio ≤ 3);
@@ -369,6 +372,46 @@ def bench_scaling(quick):
     return out
 
 
+def bench_operator(quick):
+    """The issue's 100k-face bar through the add-on: ``object.ddg_willmore_fair(steps=10)`` on Nefertiti.
+
+    Installs the built extension (``make build``; ``$DDG_DIST`` honoured) and times the whole operator —
+    reading the mesh, the checks, W before and after, the solve, writing the shape key — wall time,
+    best and median of 3 (1 with ``--quick``).
+    """
+    path = MESHES / "nefertiti.obj"
+    if not path.exists():
+        return {"skipped": f"{path} not found"}
+    blender_session.install_and_enable()
+    v, f = load_obj(path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    me = bpy.data.meshes.new("nefertiti")
+    me.vertices.add(len(v))
+    me.vertices.foreach_set("co", v.astype(np.float32).ravel())
+    me.loops.add(3 * len(f))
+    me.loops.foreach_set("vertex_index", f.astype(np.int32).ravel())
+    me.polygons.add(len(f))
+    me.polygons.foreach_set("loop_start", np.arange(0, 3 * len(f), 3, dtype=np.int32))
+    me.update()
+    obj = bpy.data.objects.new("nefertiti", me)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    walls = []
+    for _ in range(1 if quick else 3):
+        t = time.perf_counter()
+        result = bpy.ops.object.ddg_willmore_fair(steps=10)
+        walls.append(time.perf_counter() - t)
+        if result != {"FINISHED"}:
+            raise SystemExit(f"ddg_willmore_fair returned {result}")
+    key = me.shape_keys.key_blocks["ddg_willmore"]
+    moved = np.empty(3 * len(v), np.float32)
+    key.data.foreach_get("co", moved)
+    return {"faces": len(f), "steps": 10, "wall_best": min(walls), "wall_median": float(np.median(walls)),
+            "moved_max": float(np.abs(moved.reshape(-1, 3) - v).max()), "bar_s": 3.0,
+            "load_average": os.getloadavg()}
+
+
 def bench_vs_laplacian(quick):
     out = {}
     cases = [("spot", MESHES / "spot.obj"), ("nefertiti", MESHES / "nefertiti.obj")]
@@ -693,6 +736,11 @@ def summary(r):
         # CPU time sums all threads (numpy's BLAS may use both cores), so the bar is on wall time
         out["100k_faces_10_steps"] = {"wall_best_s": nef["wall_best"], "wall_median_s": nef["wall_median"],
                                       "process_cpu_s": nef["cpu_best"], "bar_s": 3.0, "pass": nef["wall_best"] < 3.0}
+    op = r.get("operator", {})
+    if "wall_best" in op:
+        # the issue's bar covers the whole operator
+        out["100k_faces_10_steps_operator"] = {"wall_best_s": op["wall_best"], "wall_median_s": op["wall_median"],
+                                               "bar_s": 3.0, "pass": op["wall_best"] < 3.0}
     return out
 
 
@@ -718,13 +766,14 @@ def main():
         result = {"benchmark": "willmore_fairing", "machine_before": machine()}
         for name in args.only.split(","):
             result[name] = {"hole": bench_hole, "sphere": bench_sphere, "drift": bench_drift,
-                            "icosphere": bench_icosphere}[name]()
+                            "icosphere": bench_icosphere, "operator": lambda: bench_operator(False)}[name]()
         result["machine_after"] = {"load_average": os.getloadavg()}
         print(json.dumps(result, default=float))
         return
     t0 = time.perf_counter()
     result = {"benchmark": "willmore_fairing", "machine_before": machine()}
     for name, fn in (("icosphere", bench_icosphere), ("scaling", lambda: bench_scaling(args.quick)),
+                     ("operator", lambda: bench_operator(args.quick)),
                      ("vs_laplacian", lambda: bench_vs_laplacian(args.quick)),
                      ("smoothers", lambda: bench_smoothers(args.quick)), ("hole", bench_hole),
                      ("sphere", bench_sphere), ("drift", bench_drift)):

@@ -189,6 +189,38 @@ def test_read_mesh_maps_and_flags(scene, addon_module):
     assert len(ev.positions) == 26
 
 
+def _rna(collection, attr, n, dtype, width=1):
+    out = np.empty(n * width, dtype)
+    collection.foreach_get(attr, out)
+    return out.reshape(n, width) if width > 1 else out
+
+
+@pytest.mark.parametrize("triangulate", [True, False])
+def test_read_mesh_attribute_fast_path_matches_rna(scene, addon_module, triangulate):
+    """The attribute-storage reads give what Blender's RNA collections and loop triangles give."""
+    bridge = addon_module("ddg_addon.bridge")
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=12, ring_count=7)  # quads and triangle fans
+    obj = bpy.context.object
+    if triangulate:
+        obj.modifiers.new("tri", "TRIANGULATE")
+        bpy.ops.object.modifier_apply(modifier="tri")
+    me = obj.data
+    me.vertices[3].co.x += 0.25
+    arr = bridge.read_mesh(obj)
+    n, e, p, l = len(me.vertices), len(me.edges), len(me.polygons), len(me.loops)
+    me.calc_loop_triangles()
+    t = len(me.loop_triangles)
+    assert np.allclose(arr.positions, _rna(me.vertices, "co", n, np.float32, 3))
+    assert np.array_equal(arr.edges, _rna(me.edges, "vertices", e, np.int32, 2))
+    assert np.array_equal(arr.loop_vertices, _rna(me.loops, "vertex_index", l, np.int32))
+    assert np.array_equal(arr.polygon_sizes, _rna(me.polygons, "loop_total", p, np.int32))
+    assert np.array_equal(arr.polygon_loop_start, _rna(me.polygons, "loop_start", p, np.int32))
+    assert np.array_equal(arr.triangles, _rna(me.loop_triangles, "vertices", t, np.int32, 3))
+    assert np.array_equal(arr.triangle_loops, _rna(me.loop_triangles, "loops", t, np.int32, 3))
+    assert np.array_equal(arr.triangle_polygons, _rna(me.loop_triangles, "polygon_index", t, np.int32))
+    assert (p == t) == triangulate
+
+
 def test_uv_writer_round_trip_and_ownership(scene, addon_module):
     w = addon_module("ddg_addon.writers")
     bridge = addon_module("ddg_addon.bridge")
