@@ -12,7 +12,7 @@
   Delaunay flips, tangential relaxation; the fairing then alternates Delaunay
   flips with its steps): a fan's one high-valence vertex and slivers fair to
   the wrong shape otherwise. This changes the patch's topology in the mesh
-  (new vertices get every shape key interpolated from the old ones; the
+  (new vertices get every shape key, UV map and vertex-group weight interpolated from the old ones; the
   faces outside the patch and the unselected vertices are untouched); Object
   Mode never changes topology.
 
@@ -98,6 +98,62 @@ def _read_co(data, n):
     return out.reshape(-1, 3).astype(np.float64)
 
 
+def _patch_vertex_uvs(bm, patch_faces, remesh: PatchRemesh, n_old: int) -> list:
+    """Per UV layer ``(layer, (n', 2) UVs)`` for the vertices of the retriangulated patch.
+
+    Each input vertex of the patch takes the mean UV of its corners in the old
+    patch polygons (one value where the patch has no seam through it); the
+    output vertices get those interpolated with the remesh's barycentric
+    weights, so the new faces continue the map the old patch had.
+    """
+    out = []
+    for layer in bm.loops.layers.uv.values():
+        total = np.zeros((n_old, 2))
+        count = np.zeros(n_old)
+        for face in patch_faces:
+            for loop in face.loops:
+                i = loop.vert.index
+                total[i] += loop[layer].uv
+                count[i] += 1
+        mean = np.divide(total, count[:, None], out=np.zeros_like(total), where=count[:, None] > 0)
+        out.append((layer, remesh.interpolate(mean)))
+    return out
+
+
+def _interpolate_vertex_groups(bm, old_verts, out_verts, remesh: PatchRemesh) -> None:
+    """Give the patch vertices the vertex-group weights interpolated from the old patch (barycentric).
+
+    Every output vertex that the remesh placed anew (new vertices, and kept
+    patch vertices it moved) gets each group's weight interpolated from the
+    old vertices with the remesh's weights; a group the corners do not belong
+    to counts as 0, and a vertex is in a group only where its weight is
+    positive. Vertices the remesh left in place keep theirs.
+    """
+    deform = bm.verts.layers.deform.active
+    if deform is None:
+        return
+    weights = sp.csr_matrix(remesh.weights)
+    n_kept = len(remesh.kept)
+    updates = []
+    for row in range(len(remesh.vertices)):
+        lo, hi = weights.indptr[row], weights.indptr[row + 1]
+        cols, data = weights.indices[lo:hi], weights.data[lo:hi]
+        if row < n_kept and len(cols) == 1 and cols[0] == remesh.kept[row] and data[0] == 1.0:
+            continue  # left where it was
+        acc: dict[int, float] = {}
+        for j, w in zip(cols, data):
+            for group, value in old_verts[int(j)][deform].items():
+                acc[group] = acc.get(group, 0.0) + float(w) * value
+        updates.append((row, acc))
+    for row, acc in updates:  # after reading: kept vertices are sources too
+        target = out_verts[row][deform]
+        for group in [g for g in target.keys() if acc.get(g, 0.0) <= 0.0]:
+            del target[group]
+        for group, value in acc.items():
+            if value > 0.0:
+                target[group] = min(1.0, value)
+
+
 def _rebuild_patch(obj, remesh: PatchRemesh, patch_polygons: np.ndarray) -> None:
     """Replace the polygons ``patch_polygons`` of ``obj`` (Object Mode) by the retriangulated patch.
 
@@ -108,7 +164,9 @@ def _rebuild_patch(obj, remesh: PatchRemesh, patch_polygons: np.ndarray) -> None
     polygon, selected) and the patch's edges left without faces removed; then
     the mesh positions and every shape key are set to ``remesh.interpolate``
     of their old values (barycentric weights: new vertices get every key
-    interpolated; the vertices outside the patch keep theirs exactly).
+    interpolated; the vertices outside the patch keep theirs exactly). The new
+    faces get every UV map and the new vertices every vertex-group weight
+    interpolated the same way (:func:`_patch_vertex_uvs`, :func:`_interpolate_vertex_groups`).
     """
     mesh = obj.data
     n_old = len(mesh.vertices)
@@ -127,6 +185,8 @@ def _rebuild_patch(obj, remesh: PatchRemesh, patch_polygons: np.ndarray) -> None
             v.select = True
             out.append(v)
         doomed = [bm.faces[int(i)] for i in patch_polygons]
+        patch_uvs = _patch_vertex_uvs(bm, doomed, remesh, n_old)
+        _interpolate_vertex_groups(bm, verts, out, remesh)
         material, smooth = doomed[0].material_index, doomed[0].smooth
         patch_edges = {e for f in doomed for e in f.edges}
         bmesh.ops.delete(bm, geom=doomed, context="FACES_ONLY")
@@ -138,6 +198,9 @@ def _rebuild_patch(obj, remesh: PatchRemesh, patch_polygons: np.ndarray) -> None
             f.material_index = material
             f.smooth = smooth
             f.select = True
+            for layer, uv in patch_uvs:
+                for loop, i in zip(f.loops, tri):
+                    loop[layer].uv = uv[int(i)]
         for e in patch_edges:
             if e.is_valid and not e.link_faces:
                 bm.edges.remove(e)
@@ -423,7 +486,7 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
             "split its edges longer than 4/3 of the surrounding mean edge length (the fixed ring's), collapse "
             "those shorter than 4/5 of it, flip edges towards Delaunay and relax its vertices in the surface. "
             "Needed for holes filled by a fan (Fill + Poke, Subdivide): the bending energy depends on the "
-            "triangulation. Changes the patch's topology (new vertices get every shape key interpolated); faces "
+            "triangulation. Changes the patch's topology (new vertices get every shape key, UV map and vertex-group weight interpolated); faces "
             "and vertices outside the patch are never touched. Object Mode never changes topology"
         ),
     )

@@ -432,6 +432,37 @@ def test_edit_mode_fill_poke_fan_is_retriangulated_and_faired(scene):
     assert before > 0.1 and after < 0.002
 
 
+def test_edit_mode_retriangulation_interpolates_uvs_and_vertex_groups(scene):
+    """The new patch faces continue the UV map and the new vertices get the vertex-group weights the
+    old patch had there (barycentric, like the shape keys): with a planar UV map u = x, v = y and a
+    weight (z + 1)/2 — both linear — the new corners and vertices reproduce them at their Basis
+    positions (float32)."""
+    obj, co, fixed, _ = _filled_icosphere_hole(scene)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = obj.data
+    corner_co = co[np.array([l.vertex_index for l in me.loops])]
+    uv = me.uv_layers.new(name="Planar")
+    uv.data.foreach_set("uv", corner_co[:, :2].astype(np.float32).ravel())
+    group = obj.vertex_groups.new(name="Height")
+    for i, z in enumerate(co[:, 2]):
+        group.add([i], float((z + 1.0) / 2.0), "REPLACE")
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert bpy.ops.object.ddg_willmore_fair(steps=20, step_size=3.0) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    me = obj.data
+    assert len(me.vertices) > len(co) + 50  # retriangulated
+    basis = _key_co(obj, "Basis")
+    got = np.empty(2 * len(me.loops), np.float32)
+    me.uv_layers["Planar"].data.foreach_get("uv", got)
+    loop_vertex = np.array([l.vertex_index for l in me.loops])
+    assert np.abs(got.reshape(-1, 2) - basis[loop_vertex, :2]).max() < 1e-5
+    top = np.flatnonzero(basis[:, 2] > 0.8)  # the patch (new vertices) and the rings around it
+    assert len(top) > 50 and top.max() >= len(co)
+    weights = np.array([next((g.weight for g in me.vertices[i].groups if g.group == group.index), 0.0)
+                        for i in top])
+    assert np.abs(weights - (basis[top, 2] + 1.0) / 2.0).max() < 1e-5
+
+
 def _match_rows(old, new):
     """Index in ``new`` of every row of ``old`` (exact float32 match; -1 where absent)."""
     table = {tuple(r): i for i, r in enumerate(np.asarray(new, np.float32).tolist())}
