@@ -1,6 +1,7 @@
 """DDG Shell vs Blender's own Cloth modifier on the same grid, in the same process (course notes ch. 4–5).
 
     .venv/bin/python benchmarks/shells_vs_blender_cloth.py --grid 40 --frames 48 --scene flag|drape [--substeps K]
+        [--integrator NEWMARK|BACKWARD_EULER|EXPLICIT|LINEARLY_IMPLICIT]
 
 Needs the built extension (``make build``; ``$DDG_DIST`` is honoured): it is
 installed into ``build/blender_user_bench_shells`` and enabled, so *ours* runs
@@ -98,7 +99,9 @@ def build_scene(n, frames, scene_kind):
         wind.field.strength = 20.0
         wind.field.noise = 0.5
         wind.location = (-1.0, 0.0, 1.0)
-        wind.rotation_euler = (0.0, np.pi / 2, 0.0)  # local +Z → world +X
+        # local +Z → world (cos 30°, sin 30°, 0): mostly along the flag, partly across it (edge-on wind
+        # alone exerts no pressure on a flat sheet, so neither cloth would move)
+        wind.rotation_euler = (0.0, np.pi / 2, np.radians(30.0))
     else:
         bpy.ops.mesh.primitive_uv_sphere_add(radius=0.35, location=(0, 0, 0), segments=32, ring_count=16)
         sphere = bpy.context.object
@@ -155,6 +158,8 @@ def main():
     ap.add_argument("--scene", choices=("flag", "drape"), default="flag")
     ap.add_argument("--substeps", type=int, default=0, help="our substeps per frame (0: the operator's default)")
     ap.add_argument("--skip-blender", action="store_true", help="time only ours (for quick tuning)")
+    ap.add_argument("--integrator", default="", choices=("", "NEWMARK", "BACKWARD_EULER", "EXPLICIT", "LINEARLY_IMPLICIT"),
+                    help="our integrator (default: the operator's, Newmark)")
     args = ap.parse_args()
     if args.frames < 2:
         raise SystemExit("--frames must be at least 2")
@@ -163,6 +168,8 @@ def main():
 
     shells_op = importlib.import_module(f"{module}.operators.shells")
     scene, objs, cloth = build_scene(args.grid, args.frames, args.scene)
+    if args.integrator:
+        objs["DDGShell"].ddg_shell.integrator = args.integrator
     substeps = args.substeps or objs["DDGShell"].ddg_shell.substeps
     load_before = os.getloadavg()[0]
     blender_ms = None

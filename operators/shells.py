@@ -19,8 +19,8 @@ What is read from Blender, in world space and SI units (metres, seconds):
 * colliders: every mesh with a Collision modifier (its evaluated world
   vertices, sampled at every frame when it moves), with the modifier's outer
   thickness; an optional ground plane;
-* wind: every Wind force field of the scene (strength, noise, flow, shape,
-  location, the field's local +Z as direction);
+* wind: every Wind force field of the scene (strength, noise, flow, location), blowing along the
+  field's local +Z for every field shape, as Blender's own Wind does;
 * the scene's gravity (``use_gravity``), frame range and frame rate: frame f
   is time ``(f − frame_start)·fps_base/fps``.
 
@@ -181,6 +181,10 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
         ("NEWMARK", "Newmark", "Newmark β = ¼, γ = ½ (trapezoidal, energy-faithful, implicit)"),
         ("BACKWARD_EULER", "Backward Euler", "Implicit Euler: very stable, damps motion"),
         ("EXPLICIT", "Explicit", "Newmark β = 0 (central differences): cheap steps, needs many substeps for stiff sheets"),
+        ("LINEARLY_IMPLICIT", "Linearly Implicit (fast)",
+         "Backward Euler with one Newton step per substep on the current Jacobian, contact as velocity "
+         "constraints in the solve: one factorisation per substep, fast for stiff cloth in contact; damps motion, "
+         "use more substeps for livelier cloth"),
     ], description="Time integrator (ch. 4 §4, ch. 12)")
     jacobian: EnumProperty(name="Jacobian", default="CONSTANT", items=[
         ("CONSTANT", "Constant", "Inexact Newton with the prefactored rest Jacobian (ch. 5 §6): fast"),
@@ -330,9 +334,10 @@ def _wind_fields(scene):
         norm = np.linalg.norm(d)
         if norm == 0 or fld.strength == 0:
             continue
-        shape = "PLANE" if fld.shape == "PLANE" else "POINT"
+        # Blender's Wind blows along the field object's local Z for every shape (the shape only sets
+        # where its falloff distance is measured from): a uniform direction, not radial from the empty
         out.append(shells.WindField(strength=float(fld.strength), direction=tuple(d / norm), location=tuple(mw[:3, 3]),
-                                    shape=shape, noise=float(fld.noise), flow=float(fld.flow),
+                                    shape="PLANE", noise=float(fld.noise), flow=float(fld.flow),
                                     seed=int(getattr(fld, "seed", 0))))
     return out
 

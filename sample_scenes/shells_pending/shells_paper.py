@@ -70,6 +70,7 @@ def main():
     s.collision_thickness = 0.002
     s.friction = 0.4
     s.output = "SHAPE_KEYS"
+    s.integrator = "LINEARLY_IMPLICIT"  # 80 g/m² paper: E t = 4·10⁵ N/m, one factorisation per substep
     s.substeps = 4
     _shells.bake([paper])
     _common.ground(scene, z=0.0)

@@ -50,16 +50,17 @@ import scipy.sparse.linalg as spla
 
 __all__ = ["SCHEMES", "scheme_coefficients", "predict", "best_rotation", "ImplicitSolver", "StepState"]
 
-SCHEMES = ("NEWMARK", "EXPLICIT", "BACKWARD_EULER")
+SCHEMES = ("NEWMARK", "EXPLICIT", "BACKWARD_EULER", "LINEARLY_IMPLICIT")
 
 
 def scheme_coefficients(integrator: str) -> tuple[float, float]:
-    """``(c_x, c_v)`` of the integrator: Newmark ``(¼, ½)``, explicit ``(0, ½)``, backward Euler ``(1, 1)``."""
+    """``(c_x, c_v)`` of the integrator: Newmark ``(¼, ½)``, explicit ``(0, ½)``, backward Euler ``(1, 1)``
+    (also its one-Newton-step form, :mod:`.linear_implicit`)."""
     if integrator == "NEWMARK":
         return 0.25, 0.5
     if integrator == "EXPLICIT":
         return 0.0, 0.5
-    if integrator == "BACKWARD_EULER":
+    if integrator in ("BACKWARD_EULER", "LINEARLY_IMPLICIT"):
         return 1.0, 1.0
     raise ValueError(f"unknown integrator {integrator!r}; use one of {', '.join(SCHEMES)}")
 

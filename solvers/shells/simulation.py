@@ -52,6 +52,7 @@ from .contact import (SelfCollision, ShellColliders, apply_contact_response, bui
                       ground_contacts)
 from .forces import WindField, isotropic_damping_matrix, lumped_masses, wind_forces
 from .integrators import ImplicitSolver, predict, scheme_coefficients
+from .linear_implicit import LinearlyImplicitStepper
 
 __all__ = ["ShellSimulation", "ShellInputError", "ShellSimulationError", "interpolate_track"]
 
@@ -163,7 +164,10 @@ class ShellSimulation:
         ``contact_max_newton`` the iterations of a backward Euler step (contact, a stiff Newmark start, the
         retry of an unconverged Newmark step), whose tolerance is ``max(newton_tol, 1e-6)``.
     plastic_yield_angle : rad or ``None`` (no plasticity); ``plastic_rate`` 1/s.
-    integrator : ``'NEWMARK'`` (β = ¼, γ = ½), ``'EXPLICIT'`` (β = 0, γ = ½), ``'BACKWARD_EULER'``.
+    integrator : ``'NEWMARK'`` (β = ¼, γ = ½), ``'EXPLICIT'`` (β = 0, γ = ½), ``'BACKWARD_EULER'``, or
+        ``'LINEARLY_IMPLICIT'`` (backward Euler with one Newton step on the current SPD Jacobian and contact
+        as velocity constraints in the solve, :mod:`.linear_implicit`: one factorisation per substep, no
+        Newton loop — fast for stiff cloth in contact, first order and damped).
     jacobian : ``'CONSTANT'`` (inexact Newton, prefactored, exact fallback on stalls) or ``'EXACT'``.
     frame_dt : s per frame; ``substeps`` inner steps per frame.
     newton_tol : Newton stops when ``max|Δx| ≤ newton_tol × L`` (``L`` the rest bounding-box diagonal).
@@ -327,7 +331,8 @@ class ShellSimulation:
             _, g, ids = self.bending.hinge_angle_gradients(rest)
             rest_damping = isotropic_damping_matrix(self.bending_damping, g, ids, n)
         self.solver = None
-        if integrator != "EXPLICIT":
+        self.linear_stepper = LinearlyImplicitStepper(self) if integrator == "LINEARLY_IMPLICIT" else None
+        if integrator not in ("EXPLICIT", "LINEARLY_IMPLICIT"):
             order = None  # SuperLU's own orderings (measured as fast as nested dissection here)
             self.solver = ImplicitSolver(
                 energy, self.masses, self.free, self.dt, self.c_x, self.c_v, air_damping=self.air_damping,
@@ -337,7 +342,7 @@ class ShellSimulation:
         # backward Euler steps (module docstring, step 3) with more Newton iterations: contact steps, and
         # Newmark's start transient and the retry of a Newmark step that did not converge
         self.damped_solver = None
-        if integrator != "EXPLICIT":
+        if integrator not in ("EXPLICIT", "LINEARLY_IMPLICIT"):
             if integrator == "BACKWARD_EULER" and self.contact_max_newton == self.max_newton and self.newton_tol >= 1e-6:
                 self.damped_solver = self.solver
             else:
@@ -437,7 +442,12 @@ class ShellSimulation:
             colliders.set_vertices(interpolate_track(*self.collider_track, t1))
         external = self._external(x0, v0, t1)
         x_hat, v_hat = predict(self.integrator, h, x0, v0, a0)
-        if self.integrator == "EXPLICIT":
+        if self.integrator == "LINEARLY_IMPLICIT":
+            x, v, a, touching = self.linear_stepper.step(x0, v0, t1, pin_now, external)
+            iterations, refac, converged = 1, 1, True
+            self.stats["contacts_in_solve"] += touching
+            self.stats["collisions_resolved"] += touching
+        elif self.integrator == "EXPLICIT":
             x = x_hat
             x[self.pinned_index] = pin_now
             # M a = f(x, v̂ + γ h a): air damping exactly, hinge damping with v̂ (explicit)
@@ -483,16 +493,18 @@ class ShellSimulation:
         # contact by projection: every contact with the explicit integrator; with an implicit one only the
         # rare vertex that still ends inside the clearance (counted in stats['contact_fallbacks'])
         movable = self.free
-        projected = self.solver is None or not self.implicit_contact
+        projected = (self.solver is None and self.linear_stepper is None) or not self.implicit_contact
         # the fallback only catches vertices behind the collider surface itself (the penalty of the next
         # step pushes one that merely ended inside the clearance back out, without an energy kick)
-        gap = self.collision_thickness if projected else 0.0
+        # (the linearly implicit step has no penalty to do that: its fallback keeps the clearance)
+        keep_clearance = projected or self.linear_stepper is not None
+        gap = self.collision_thickness * (1.0 if projected else 1.0 - 1e-6) if keep_clearance else 0.0
         if self.ground_height is not None:
             c = ground_contacts(x, movable, self.ground_height, gap, self.friction)
             k = apply_contact_response(x0, x, v, a, c, h)
             self.stats["ground_contacts" if projected else "contact_fallbacks"] += k
         if colliders is not None:
-            c = colliders.contacts(x0, x, movable, gap if projected else -float(colliders.thickness.min()), h,
+            c = colliders.contacts(x0, x, movable, gap if keep_clearance else -float(colliders.thickness.min()), h,
                                    self.friction)
             k = apply_contact_response(x0, x, v, a, c, h)
             self.stats["collisions_resolved" if projected else "contact_fallbacks"] += k

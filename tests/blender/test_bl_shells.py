@@ -230,6 +230,26 @@ def test_sheet_on_a_collision_sphere_ends_outside_it(scene):
     assert last[:, 2].min() < 0.2  # the rim fell past the equator
 
 
+def test_linearly_implicit_drape_on_a_collision_sphere(scene):
+    """The fast integrator through the operator: a cotton drape on a Collision sphere bakes every frame
+    (shape keys by absolute frame), stays outside the sphere and rests on its top."""
+    scene.frame_start, scene.frame_end = 1, 30
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.3, location=(0, 0, 0), segments=24, ring_count=12)
+    sphere = bpy.context.object
+    sphere.modifiers.new("Collision", "COLLISION")
+    obj, v = _sheet("Drape", n=12, size=1.0, z=0.55, quads=False)
+    obj.ddg_shell.integrator = "LINEARLY_IMPLICIT"
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    assert [k for k in key_names(obj) if k.startswith("ddg_shell_")] == [f"ddg_shell_{f:04d}" for f in range(1, 31)]
+    for fr in (10, 20, 30):
+        r = np.linalg.norm(_key(obj, fr), axis=1)
+        assert r.min() > 0.3 * math.cos(math.pi / 12) - 1e-3, fr
+    last = _key(obj, 30)
+    centre = np.argmin(np.linalg.norm(v[:, :2], axis=1))
+    assert 0.27 < last[centre, 2] < 0.36  # resting on top
+    assert last[:, 2].min() < 0.2  # the rim fell past the equator
+
+
 def test_animated_collider_is_followed(scene):
     """A sphere keyframed to rise into a resting sheet (gravity off) pushes it up; it stays outside."""
     scene.frame_start, scene.frame_end = 1, 16

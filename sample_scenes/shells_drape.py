@@ -2,7 +2,10 @@
 
 A 1.6 m square of cotton (48 × 48 vertices) falls onto a sphere that carries
 a Collision modifier and settles into folds; bending damping (ch. 4 §4, the
-Rayleigh force the notes use for draping) lets it come to rest.
+Rayleigh force the notes use for draping) lets it come to rest. Baked with the
+linearly implicit integrator (backward Euler, one Newton step per substep, contact
+as velocity constraints in the solve): the stiff cotton membrane in contact
+takes one factorisation per substep.
 """
 
 import sys
@@ -43,6 +46,8 @@ def main():
     s.air_damping = 0.5
     s.bending_damping = 2e-6
     s.friction = 0.5
+    s.integrator = "LINEARLY_IMPLICIT"  # one factorisation per substep: the drape in seconds, not minutes
+    s.substeps = 4
     s.output = "SHAPE_KEYS"
     _shells.bake([sheet])
     x = _shells.evaluated_positions(sheet) if scene.frame_set(FRAMES) is None else None

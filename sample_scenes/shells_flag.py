@@ -41,7 +41,8 @@ def main():
     s.material = "COTTON"
     s.pin_group = "pole"
     s.air_damping = 0.3
-    s.jacobian = "EXACT"  # robust Newton while the sheet swings far from its rest orientation
+    s.integrator = "LINEARLY_IMPLICIT"  # one factorisation per substep while the sheet swings and folds
+    s.substeps = 4
     s.output = "SHAPE_KEYS"
     # wind mostly along the flag, a little across it; noise makes it flutter
     _shells.wind_field((-1.0, -0.6, 2.0), (0.0, math.radians(90), math.radians(25)), strength=6.0, noise=1.5)

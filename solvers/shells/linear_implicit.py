@@ -1,0 +1,203 @@
+"""Linearly implicit backward Euler for shells: one Newton step per substep on the current SPD Jacobian,
+contact and pins as velocity constraints inside the linear solve (ch. 12 §3.2; ch. 4 §4, ch. 5 §6).
+
+Backward Euler ``M (v₁ − v₀) = h f(x₁, v₁)``, ``x₁ = x₀ + h v₁``, linearised once about ``(x₀, v₀)``
+(Baraff & Witkin's step; one Newton iteration of the implicit step of :mod:`.integrators` from the
+explicit guess ``x₀ + h v₀``)::
+
+    (M (1 + h c_air) + h D + h² K) Δv = h (f(x₀, v₀) − h K v₀),   v₁ = v₀ + Δv,   x₁ = x₀ + h v₁
+
+with ``f`` the full nonlinear force (elastic ``−∇E``, gravity, wind, air and hinge damping), ``K`` a
+symmetric positive semidefinite stand-in of ``∇²E(x₀)`` — edge springs with their compressive part
+clamped (:func:`.integrators.spring_gauss_newton_hessian`), the cubic-shell / plate bending matrix
+``Q̄_θ̄ ⊗ I₃`` (the same in every orientation), the nonlinear hinge's Gauss–Newton part
+``Σ 2w_e ∇θ_e ∇θ_eᵀ`` at ``x₀``, St. Venant–Kirchhoff's own Hessian — and ``D = c_θ Σ ∇θ∇θᵀ`` the
+hinge-damping Jacobian. It costs one sparse factorisation per substep and no Newton loop, so a stiff
+membrane (cotton: ``h²k/m ~ 10⁶``) and large rotations cost nothing extra; it is first-order accurate
+and numerically damped (more substeps: less damping). Not energy-conserving: Newmark stays the default.
+
+Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here with a direct solver:
+``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
+``Δv`` prescribed (they follow their track); a vertex that the explicit guess ``x₀ + h v₀`` brings within
+the clearance of the ground or a collider (:meth:`.contact.ShellColliders.contacts`) has the normal
+component of ``v₁`` relative to the collider prescribed so that it lands on the offset surface, and its
+tangential velocity reduced by Coulomb friction with the constraint's own impulse
+``λ = n·(A Δv − b)`` (N·s, outward; ``|Δv_t| ≤ μ λ / m``). A constraint that pulls (``λ < 0``) is left out
+of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
+a vertex leaving the collider is not held to it. Vertices that still end
+behind a collider surface are projected onto it (counted in ``stats['contact_fallbacks']``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .contact import ground_contacts
+from .forces import bending_damping_matrix
+from .integrators import _is_spring_term, spring_gauss_newton_hessian
+
+__all__ = ["LinearlyImplicitStepper", "psd_stiffness"]
+
+
+def _hinge_gauss_newton(term, x) -> sp.csr_matrix:
+    """``Σ_e 2 w_e ∇θ_e ∇θ_eᵀ`` ``(3n, 3n)`` at ``x`` for a nonlinear hinge term with ``rest_weights``."""
+    _, g, ids = term.hinge_angle_gradients(x)
+    weights = 2.0 * np.asarray(term.rest_weights, float)
+    gflat = g.reshape(len(g), 12)
+    from .forces import _stencil_matrix
+
+    return _stencil_matrix(weights[:, None, None] * gflat[:, :, None] * gflat[:, None, :], ids, term.n_vertices)
+
+
+def psd_stiffness(energy, x) -> sp.csr_matrix:
+    """A symmetric positive semidefinite stand-in of ``∇²E(x)`` ``(3n, 3n)`` (module docstring).
+
+    Springs: compressive part clamped; terms with ``rest_weights`` and ``hinge_angle_gradients``
+    (the nonlinear hinge): Gauss–Newton part; cubic shells and plates: ``rest_hessian()`` (``Q̄_θ̄ ⊗ I₃``,
+    rotation invariant); anything else: its own ``hessian(x)``.
+    """
+    terms = getattr(energy, "terms", [energy])
+    K = None
+    for t in terms:
+        if _is_spring_term(t):
+            Kt = spring_gauss_newton_hessian(t, x)
+        elif hasattr(t, "rest_weights") and hasattr(t, "hinge_angle_gradients"):
+            Kt = _hinge_gauss_newton(t, x)
+        elif hasattr(t, "plate_q"):
+            Kt = sp.csr_matrix(t.rest_hessian())
+        else:
+            Kt = sp.csr_matrix(t.hessian(x))
+        K = Kt if K is None else K + Kt
+    return sp.csr_matrix(K)
+
+
+def _block_diagonal(blocks: np.ndarray) -> sp.csr_matrix:
+    """``(n, 3, 3)`` blocks as a ``(3n, 3n)`` CSR matrix."""
+    n = len(blocks)
+    rows = np.repeat(3 * np.arange(n)[:, None] + np.arange(3), 3, axis=1)  # (n, 9): i i i, i+1 …
+    cols = np.tile(3 * np.arange(n)[:, None] + np.arange(3), (1, 3))
+    return sp.csr_matrix((blocks.reshape(n, 9).ravel(), (rows.ravel(), cols.ravel())), shape=(3 * n, 3 * n))
+
+
+class LinearlyImplicitStepper:
+    """One linearly implicit backward Euler substep of a :class:`.simulation.ShellSimulation` (module docstring).
+
+    Keeps between substeps only the fill-reducing DOF order (:meth:`_dof_order`) and the contacts to
+    release (module docstring).
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+        self._released = np.zeros(0, np.int64)  # contact vertices whose constraint pulled last substep
+        self._order = None
+        self._inverse = None
+
+    def _dof_order(self, A) -> np.ndarray:
+        """A fill-reducing order of the DOFs, kept for every substep (the pattern does not change): SuperLU's
+        minimum degree on the vertex graph of ``A``, each vertex's three DOFs kept together (supernodes)."""
+        if self._order is None:
+            n = A.shape[0] // 3
+            coo = A.tocoo()
+            graph = sp.csc_matrix((np.ones(len(coo.row)), (coo.row // 3, coo.col // 3)), shape=(n, n))
+            graph = graph + sp.identity(n, format="csc") * (abs(graph).sum() + 1.0)  # nonsingular, same pattern
+            perm = spla.splu(graph, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                             options={"SymmetricMode": True}).perm_c
+            vertices = np.argsort(perm)
+            self._order = (3 * vertices[:, None] + np.arange(3)).ravel()
+            self._inverse = np.argsort(self._order)
+        return self._order
+
+    def _factor_solve(self, A, b):
+        """Solve the SPD system ``A y = b`` (one factorisation: SuperLU, symmetric mode, the kept order)."""
+        order = self._dof_order(A)
+        lu = spla.splu(sp.csc_matrix(A[order][:, order]), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        return lu.solve(np.ascontiguousarray(b[order]))[self._inverse]
+
+    def _contacts(self, x0, guess, h):
+        """Merged ground + collider contacts of the guess: ``(ids, targets, normals, collider velocities, μ)``.
+
+        Detected within the clearance plus a band (a tenth of the sheet thickness, at least 1e-4 of the
+        mean edge), targets on the clearance itself: a vertex resting on the offset surface stays a
+        contact from substep to substep (no flicker of its friction).
+        """
+        sim = self.sim
+        band = max(0.1 * sim.collision_thickness, 1e-4 * sim.mean_edge)
+        reach = sim.collision_thickness + band
+        found = []
+        if sim.colliders is not None:
+            found.append(sim.colliders.contacts(x0, guess, sim.free, reach, h, sim.friction))
+        if sim.ground_height is not None:
+            found.append(ground_contacts(guess, sim.free, sim.ground_height, reach, sim.friction))
+        found = [c for c in found if len(c[0])]
+        if not found:
+            return None
+        ids = np.concatenate([c[0] for c in found])
+        normal = np.concatenate([c[2] for c in found])
+        target = np.concatenate([c[1] for c in found]) - band * normal
+        velocity = np.concatenate([c[4] for c in found])
+        mu = np.concatenate([c[5] for c in found])
+        # one constraint per vertex: the deepest
+        depth = np.einsum("ij,ij->i", target - guess[ids], normal)
+        order = np.lexsort((-depth, ids))
+        first = np.concatenate([[True], ids[order][1:] != ids[order][:-1]])
+        keep = order[first]
+        return ids[keep], target[keep], normal[keep], velocity[keep], mu[keep]
+
+    def step(self, x0, v0, t1, pin_now, external):
+        """``(x₁, v₁, a₁, contacts)`` ``(n, 3)`` after one substep from ``(x₀, v₀)``; ``pin_now`` ``(k, 3)`` the
+        pinned vertices' positions at ``t₁``, ``external`` ``(n, 3)`` N gravity + wind at the step."""
+        sim = self.sim
+        h = sim.dt
+        n = sim.n
+        m = sim.masses
+        f = sim._forces(x0, v0, external)
+        K = psd_stiffness(sim.energy, x0)
+        A = sp.diags(np.repeat(m * (1.0 + h * sim.air_damping), 3)) + (h * h) * K
+        if sim.bending is not None and sim.bending_damping > 0:
+            _, g, ids = sim.bending.hinge_angle_gradients(x0)
+            A = A + h * bending_damping_matrix(sim.bending_damping, g, ids, n)
+        A = sp.csr_matrix(A)
+        b = h * (f.ravel() - h * (K @ v0.ravel()))
+        filt = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        z = np.zeros((n, 3))
+        pins = sim.pinned_index
+        filt[pins] = 0.0
+        z[pins] = (pin_now - x0[pins]) / h - v0[pins]
+        guess = x0 + h * (v0 + (h / m)[:, None] * external)  # where gravity and wind alone would take it
+        contact = self._contacts(x0, guess, h)
+        if contact is not None and len(self._released):
+            # they pulled last substep: free to leave now, unless they are moving in
+            inward = np.einsum("ij,ij->i", v0[contact[0]] - contact[3], contact[2]) < 0.0
+            keep = ~np.isin(contact[0], self._released) | inward
+            contact = tuple(c[keep] for c in contact) if keep.any() else None
+        if contact is not None:
+            ids, target, normal, cvel, mu = contact
+            # v₁·n relative to the collider that lands the vertex on the offset surface
+            vn = np.einsum("ij,ij->i", target - x0[ids], normal) / h
+            filt[ids] = np.eye(3) - normal[:, :, None] * normal[:, None, :]
+            z[ids] = (vn - np.einsum("ij,ij->i", v0[ids], normal))[:, None] * normal
+        S = _block_diagonal(filt)
+        zf = z.ravel()
+        system = S @ A @ S + (sp.identity(3 * n, format="csr") - S)
+        dv = self._factor_solve(system, S @ (b - A @ zf) + zf)
+        self._released = np.zeros(0, np.int64)
+        v1 = v0 + dv.reshape(n, 3)
+        n_contacts = 0
+        if contact is not None:
+            ids, target, normal, cvel, mu = contact
+            n_contacts = len(ids)
+            impulse = np.einsum("ij,ij->i", (A @ dv - b).reshape(n, 3)[ids], normal)
+            self._released = ids[impulse < 0.0]
+            rel = v1[ids] - cvel
+            tangential = rel - np.einsum("ij,ij->i", rel, normal)[:, None] * normal
+            speed = np.linalg.norm(tangential, axis=1)
+            budget = mu * np.maximum(impulse, 0.0) / m[ids]
+            scale = np.where(speed > budget, 1.0 - budget / np.maximum(speed, 1e-300), 0.0)
+            v1[ids] -= (1.0 - scale)[:, None] * tangential
+        x1 = x0 + h * v1
+        x1[pins] = pin_now
+        a1 = (v1 - v0) / h
+        return x1, v1, a1, n_contacts

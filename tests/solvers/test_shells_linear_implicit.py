@@ -1,0 +1,184 @@
+"""The linearly implicit backward Euler integrator of shells (solvers/shells/linear_implicit.py; ch. 12 §3.2):
+exact on free fall and on linear forces (it is then backward Euler itself), momentum-conserving,
+dissipative, pins on their track, the PSD stiffness it factorises, and contact as velocity constraints
+(ground, a collider sphere, Coulomb friction on a slope) for stiff cotton as well as a soft sheet."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from mesh_factory import grid_disk, icosphere
+from solvers.shells import MATERIAL_PRESETS, ShellColliders, ShellMaterial, build_shell_energy
+from solvers.shells.linear_implicit import psd_stiffness
+from solvers.shells.simulation import ShellSimulation, interpolate_track
+from solvers.shells.statics import static_solve
+
+SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
+LI = "LINEARLY_IMPLICIT"
+
+
+def sheet(n=8, size=1.0, z=0.0, centre=False):
+    v, f = grid_disk(n - 1, size)
+    if centre:
+        v[:, :2] -= 0.5 * size
+    v[:, 2] += z
+    return v, f
+
+
+def test_free_fall_is_backward_euler_exactly():
+    """Constant force: v_k = −g k h and z_k = z0 − g h² k(k + 1)/2 (backward Euler), x and y unchanged."""
+    v, f = sheet(6, 1.0, z=3.0)
+    sim = ShellSimulation(v, f, material=SOFT, air_damping=0.0, integrator=LI, frame_dt=1 / 24, substeps=2)
+    for _ in range(24):
+        x = sim.step()
+    k, h = 48, 1 / 48
+    assert np.abs(x[:, 2] - (3.0 - 9.81 * h * h * k * (k + 1) / 2)).max() <= 1e-12 * 3.0
+    assert np.abs(x[:, :2] - v[:, :2]).max() <= 1e-12
+    assert np.abs(sim.v[:, 2] + 9.81 * k * h).max() <= 1e-12 * 9.81
+    assert sim.stats["newton_iterations"] == 48 and sim.stats["unconverged_steps"] == 0
+
+
+def test_with_linear_forces_it_is_backward_euler():
+    """A plate with bending only (IBM: E = ½ xᵀ(Q̄ ⊗ I₃)x, linear forces): one Newton step is the whole
+    backward Euler step, so it matches the converged BACKWARD_EULER integrator to round-off."""
+    v, f = sheet(7, 1.0)
+    rng = np.random.default_rng(3)
+    v0 = 0.3 * rng.standard_normal(v.shape)
+    runs = []
+    for integrator, extra in ((LI, {}), ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
+        energy = build_shell_energy(v, f, SOFT, membrane="NONE")
+        sim = ShellSimulation(v, f, material=SOFT, energy=energy, initial_velocities=v0, gravity=(0, 0, 0),
+                              integrator=integrator, frame_dt=0.02, substeps=1, **extra)
+        for _ in range(20):
+            sim.step()
+        runs.append(sim.x.copy())
+    assert np.abs(runs[0] - runs[1]).max() <= 1e-9 * np.abs(runs[1]).max()
+
+
+def test_momentum_conserved_and_energy_dissipated():
+    """No external force: the linear momentum is kept to round-off (K's rows sum to zero, M is diagonal; the
+    stiff solve, cond ~ 10⁶, leaves ~1e-11 of Σ m|v|);
+    the total energy of a spinning, bumped cotton sheet only decreases (backward Euler damps)."""
+    v, f = sheet(8, 0.5)
+    rng = np.random.default_rng(0)
+    x0 = v + 0.02 * rng.standard_normal(v.shape)
+    v0 = np.cross([0.3, -0.2, 1.0], v - v.mean(axis=0)) + [0.4, 0.1, -0.2]
+    sim = ShellSimulation(v, f, initial_vertices=x0, initial_velocities=v0, material=MATERIAL_PRESETS["COTTON"],
+                          gravity=(0, 0, 0), air_damping=0.0, integrator=LI, frame_dt=1 / 24, substeps=2)
+    p0 = sim.linear_momentum()
+    energies = [sim.kinetic_energy() + sim.potential_energy()]
+    for _ in range(24):
+        sim.step()
+        energies.append(sim.kinetic_energy() + sim.potential_energy())
+    scale = float(np.sum(sim.masses * np.linalg.norm(v0, axis=1)))
+    assert np.abs(sim.linear_momentum() - p0).max() <= 1e-9 * scale
+    assert np.all(np.diff(energies) <= 1e-12 * energies[0])
+
+
+def test_psd_stiffness_is_symmetric_semidefinite_and_matches_a_stretched_hessian():
+    """The factorised stand-in of ∇²E: symmetric and PSD at a crumpled state; equal to the exact Hessian for
+    stretched springs with a flat plate (where clamping and Gauss–Newton drop nothing)."""
+    v, f = sheet(6, 1.0)
+    for model in ("CUBIC_SHELLS", "DISCRETE_SHELLS"):
+        energy = build_shell_energy(v, f, SOFT, model=model)
+        x = v + 0.05 * np.random.default_rng(1).standard_normal(v.shape)
+        K = psd_stiffness(energy, x).toarray()
+        assert np.abs(K - K.T).max() <= 1e-12 * np.abs(K).max()
+        assert np.linalg.eigvalsh(K).min() >= -1e-9 * np.abs(K).max()
+    energy = build_shell_energy(v, f, SOFT, model="CUBIC_SHELLS")
+    stretched = v * [1.1, 1.1, 1.0]  # every spring longer than at rest, still flat
+    exact = sp.csr_matrix(energy.hessian(stretched)).toarray()
+    assert np.abs(psd_stiffness(energy, stretched).toarray() - exact).max() <= 1e-10 * np.abs(exact).max()
+
+
+def test_pinned_vertices_follow_their_track():
+    v, f = sheet(6)
+    pinned = v[:, 0] == 0.0
+    times = np.array([0.0, 0.5, 1.0])
+    start = v[pinned]
+    track = np.stack([start, start + [0.0, 0.0, 0.3], start + [0.2, 0.0, 0.3]])
+    sim = ShellSimulation(v, f, material=SOFT, pinned=pinned, pin_track=(times, track), frame_dt=0.05, substeps=2,
+                          integrator=LI)
+    for frame in range(1, 21):
+        x = sim.step()
+        assert np.abs(x[pinned] - interpolate_track(times, track, frame * 0.05)).max() <= 1e-12
+    assert (sim.x[~pinned, 2] < 0.3).any()  # the rest hangs under gravity
+
+
+def test_a_hanging_sheet_comes_to_rest_at_the_static_equilibrium():
+    """Its fixed point is f(x) = 0: a cotton sheet pinned along one edge, hanging in the XZ plane, released
+    from flat (horizontal), ends where the static Newton solve puts it."""
+    n = 7
+    v, f = sheet(n, 0.4)
+    pinned = v[:, 0] == 0.0
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], pinned=pinned, air_damping=2.0, integrator=LI,
+                          frame_dt=1 / 24, substeps=2)
+    for _ in range(240):
+        sim.step()
+    gravity = sim.masses[:, None] * np.array([0.0, 0.0, -9.81])
+    static, info = static_solve(sim.energy, sim.x, fixed_mask=pinned, external_force=gravity, tol=1e-10)
+    assert np.abs(sim.v).max() < 1e-4
+    assert np.abs(sim.x - static).max() < 1e-4 * 0.4
+    assert sim.x[:, 2].min() < -0.3  # it really hangs down
+
+
+def test_sheet_dropped_on_the_ground_lands_and_rests_above_the_clearance():
+    v, f = sheet(8, 1.0, z=0.3)
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], ground_height=0.0, collision_thickness=0.005,
+                          friction=0.5, air_damping=1.0, integrator=LI, frame_dt=1 / 24, substeps=2)
+    lowest = []
+    for _ in range(24):
+        lowest.append(sim.step()[:, 2].min())
+    assert min(lowest) >= 0.005 - 1e-9  # never inside the clearance
+    assert np.abs(sim.x[:, 2] - 0.005).max() < 1e-6  # lying flat on it
+    assert np.abs(sim.v).max() < 1e-6
+    assert sim.stats["contacts_in_solve"] > 0 and sim.stats["contact_fallbacks"] == 0
+
+
+@pytest.mark.parametrize("material", ["SOFT", "COTTON"])
+def test_cloth_draped_on_a_sphere_stays_outside_and_on_top(material):
+    sv, sf = icosphere(2, 0.3)
+    colliders = ShellColliders(sv, sf, thickness=0.002)
+    v, f = sheet(12, 1.2, z=0.4, centre=True)
+    thick = 0.004
+    mat = SOFT if material == "SOFT" else MATERIAL_PRESETS["COTTON"]
+    sim = ShellSimulation(v, f, material=mat, colliders=colliders, collision_thickness=thick, friction=0.3,
+                          air_damping=0.5, frame_dt=1 / 24, substeps=2, integrator=LI)
+    for _ in range(24):
+        x = sim.step()
+        # the icosphere's flat faces lie inside its circumsphere: inside by at most the sagitta
+        assert np.linalg.norm(x, axis=1).min() >= 0.3 * np.cos(0.2) + 0.002 + thick - 1e-6
+    assert sim.stats["contacts_in_solve"] > 0
+    centre = np.argmin(np.linalg.norm(v[:, :2], axis=1))
+    assert np.linalg.norm(x[centre]) == pytest.approx(0.3 + 0.006, abs=0.01)  # resting on the top
+    assert np.linalg.norm(x[centre, :2]) < 0.1  # and it did not slide off (one-diagonal grid: not symmetric)
+    assert x[:, 2].min() < 0.2  # the rest hangs down around it
+
+
+def _slope(angle, mu):
+    c, s = np.cos(angle), np.sin(angle)
+    pv = np.array([[-2 * c, -2, -2 * s], [2 * c, -2, 2 * s], [2 * c, 2, 2 * s], [-2 * c, 2, -2 * s]])
+    return ShellColliders(pv, [[0, 1, 2], [0, 2, 3]], thickness=0.0, friction=mu)
+
+
+@pytest.mark.parametrize("mu,slides", [(0.0, True), (0.8, False)])
+def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
+    """Frictionless: it slides as backward Euler under g sin α (travel g sin α h² k(k + 1)/2 after k steps);
+    μ = 0.8 > tan 20°: it stays."""
+    angle = np.radians(20.0)
+    v, f = sheet(4, 0.3, centre=True)
+    c, s = np.cos(angle), np.sin(angle)
+    thick = 0.003
+    normal = np.array([-s, 0.0, c])
+    x0 = np.stack([v[:, 0] * c, v[:, 1], v[:, 0] * s], 1) + thick * normal  # lying on the slope
+    sim = ShellSimulation(x0, f, material=SOFT, colliders=_slope(angle, mu), collision_thickness=thick,
+                          frame_dt=1 / 24, substeps=2, integrator=LI)
+    for _ in range(24):
+        sim.step()
+    travel = float((sim.x - x0).mean(axis=0) @ -np.array([c, 0.0, s]))
+    if slides:
+        k, h = 48, 1 / 48
+        assert travel == pytest.approx(9.81 * np.sin(angle) * h * h * k * (k + 1) / 2, rel=0.02)
+    else:
+        assert abs(travel) < 1e-4
+    assert ((sim.x - x0) @ normal).min() > -1e-6  # it stays on the slope
