@@ -479,6 +479,15 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
         description="How vertices may move along the surface",
     )
 
+    adaptive_step: BoolProperty(
+        name="Adaptive Step", default=False, options={"SKIP_SAVE"},
+        description=(
+            "Double the step after every step the line search takes in full (halve it after a much shortened "
+            "one), up to 1000 × Step Size, so the fairing reaches its minimiser within Steps. On by default in "
+            "Edit Mode, where the unselected rest holds the shape (hole filling: the G1 fill is the minimiser); "
+            "off in Object Mode and with Animate, where Steps × Step Size is how far the flow goes"
+        ),
+    )
     remesh_patch: BoolProperty(
         name="Retriangulate Patch", default=True,
         description=(
@@ -514,6 +523,7 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
         if context.mode == "EDIT_MESH":
             col.prop(self, "remesh_patch")
         col.separator()
+        col.prop(self, "adaptive_step")
         col.prop(self, "tangential")
         col.prop(self, "newton_iterations")
         col.prop(self, "tolerance")
@@ -558,9 +568,12 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
             rest = _basis_positions(obj)
             if len(rest) != arrays.n_vertices:
                 raise BakeError(f"{obj.name}: its shape keys do not match its vertices")
+            if not self.properties.is_property_set("adaptive_step"):  # its default depends on the mode
+                self.adaptive_step = edit_mode and not self.animate
+            adaptive = self.adaptive_step
             options = dict(step_size=self.step_size, preserve=self.preserve,
                            newton_iterations=self.newton_iterations, tolerance=self.tolerance,
-                           refactor_every=self.refactor_every, tangential=self.tangential)
+                           refactor_every=self.refactor_every, tangential=self.tangential, adaptive_step=adaptive)
             patch_polygons = None
             try:
                 if edit_mode and self.remesh_patch:

@@ -687,7 +687,12 @@ class RemeshedPatchFairing:
         self.flips += count
         self._accumulate()
         self.faces = np.vstack([self.faces[~self.patch_faces], tris])
-        self._solver = self._fairing_cls(x, self.faces, fixed=~self.free, **self.options)
+        options = dict(self.options)
+        old = self._solver
+        if old.adaptive_step:  # go on with the step reached, within the same overall growth
+            options["step_size"] = old.h / old.mean_edge_length ** 2
+            options["max_step_growth"] = max(1.0, old.h_max / old.h)
+        self._solver = self._fairing_cls(x, self.faces, fixed=~self.free, **options)
         self._solver.prepare()
         return True
 

@@ -447,6 +447,14 @@ class WillmoreFairing:
         many steps (0: never).
     refactor_drift : also refactorise when the RMS relative change of the edge
         lengths since the last factorisation exceeds this (0: never).
+    adaptive_step : grow the step towards the minimiser: after a step the line
+        search took in full, ``h`` doubles (up to ``max_step_growth`` × the
+        initial ``h``); after one it had to shorten below half, ``h`` halves (not
+        below the initial one); each change refactorises ``I + hQ̄`` at the
+        current shape. For hole filling, where the result wanted is the
+        minimiser with the surrounding rings fixed, not a time of the flow: a
+        Fill + Poke fan reaches 0.0006 of the sphere in 20 steps instead of
+        0.05 at the fixed ``c = 1`` (which needs 86 steps). Off by default.
 
     Attributes: ``positions`` (current, ``(n, 3)``, input order), ``fixed``
     ``(n,)``, ``h``, ``mean_edge_length``, ``closed``, ``preserve`` (after the
@@ -469,6 +477,7 @@ class WillmoreFairing:
                  fix_boundary: bool | None = None, newton_iterations: int = 1, line_search: bool = True,
                  tangential: str = "REGULARIZE", relax_tolerance: float = 1e-3, tolerance: float = 1e-6,
                  max_move: float = 0.5, refactor_every: int = 0, refactor_drift: float = 0.0,
+                 adaptive_step: bool = False, max_step_growth: float = 1000.0,
                  relax_sweeps: int = 10, initial_sweeps: int = 50, free_phase: bool = True):
         vertices = np.asarray(vertices, float)
         faces = np.asarray(faces, np.int64)
@@ -537,6 +546,12 @@ class WillmoreFairing:
         self.mean_edge_length = float(geo.edge_lengths(vertices, edges).mean())
         self.step_size = float(step_size)
         self.h = self.step_size * self.mean_edge_length**2
+        self.adaptive_step = bool(adaptive_step)
+        growth = float(max_step_growth)
+        if not np.isfinite(growth) or growth < 1.0:
+            raise ValueError("max_step_growth must be a number ≥ 1")
+        self.h_min, self.h_max = self.h, self.h * growth
+        self._last_alpha = 1.0
         self.newton_iterations = int(newton_iterations)
         self.line_search = bool(line_search)
         self.tangential = tangential
@@ -742,6 +757,7 @@ class WillmoreFairing:
             energy, gradient = self._kernel.energy_and_gradient(trial)
             if np.isfinite(energy) and np.isfinite(gradient).all() and (
                     not self.line_search or energy <= e0 + 1e-4 * alpha * slope):
+                self._last_alpha = alpha
                 return trial, energy, gradient
             alpha *= 0.5
         return None
@@ -870,6 +886,13 @@ class WillmoreFairing:
             self.converged = True  # no step along the update lowers the energy
             return self.positions
         self._x, self._energy, self._gradient = accepted
+        if self.adaptive_step:
+            if self._last_alpha >= 1.0 and self.h < self.h_max:
+                self.h = min(2.0 * self.h, self.h_max)
+                self._factor = None  # refactorised at the next step
+            elif self._last_alpha < 0.5 and self.h > self.h_min:
+                self.h = max(0.5 * self.h, self.h_min)
+                self._factor = None
         self.steps_done += 1
         self._steps_since_factor += 1
         self._energy_history.append(self._energy)

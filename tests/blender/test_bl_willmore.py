@@ -432,6 +432,25 @@ def test_edit_mode_fill_poke_fan_is_retriangulated_and_faired(scene):
     assert before > 0.1 and after < 0.002
 
 
+@pytest.mark.parametrize("adaptive", [None, False])
+def test_edit_mode_hole_fill_converges_with_the_defaults(scene, adaptive):
+    """Fill + Poke, select, run with every default (20 steps, step size 1): the adaptive step, on by
+    default in Edit Mode, takes the fill to the sphere within the 20 steps; switched off it is still far."""
+    obj, co, fixed, _ = _filled_icosphere_hole(scene)
+    kwargs = {} if adaptive is None else {"adaptive_step": adaptive}
+    assert bpy.ops.object.ddg_willmore_fair(**kwargs) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    basis, faired = _key_co(obj, "Basis"), _key_co(obj, "ddg_willmore")
+    keep = _match_rows(co[fixed], basis)
+    patch = np.ones(len(basis), bool)
+    patch[keep] = False
+    error = np.abs(np.linalg.norm(faired[patch], axis=1) - 1).max()
+    if adaptive is None:
+        assert error < 0.002  # measured 0.0009
+    else:
+        assert error > 0.02  # measured 0.072 at the fixed step
+
+
 def test_edit_mode_retriangulation_interpolates_uvs_and_vertex_groups(scene):
     """The new patch faces continue the UV map and the new vertices get the vertex-group weights the
     old patch had there (barycentric, like the shape keys): with a planar UV map u = x, v = y and a

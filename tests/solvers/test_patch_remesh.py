@@ -162,6 +162,36 @@ def test_hole_fill_radius_error_meets_the_bar(name):
     assert res.willmore_before == pytest.approx(wm.willmore_functional(x, f))
 
 
+@pytest.mark.parametrize("name", sorted(FANS))
+def test_adaptive_step_fills_the_hole_within_the_default_steps(name):
+    """The operator's default cap (20 steps) at the default c = 1: with the adaptive step the fill reaches
+    the bar (measured 0.0006 / 0.0011 in 17–20 steps), at the fixed step it is still 0.05 off; the energy
+    never rises and the fixed vertices stay exactly."""
+    x, f, free = _fan(FANS[name])
+    fixed_step = pr.RemeshedPatchFairing(x, f, free, step_size=1.0)
+    fixed_res = fixed_step.run(20)
+    adaptive = pr.RemeshedPatchFairing(x, f, free, step_size=1.0, adaptive_step=True)
+    res = adaptive.run(20)
+
+    def error(solver, r):
+        return np.abs(np.linalg.norm(r.positions[solver.free], axis=1) - 1).max()
+
+    assert error(fixed_step, fixed_res) > 0.02
+    assert error(adaptive, res) < 0.002
+    assert res.steps <= 20
+    h = adaptive.solver
+    assert h.h > 10 * h.mean_edge_length ** 2  # it grew
+    fixed_new = np.flatnonzero(~adaptive.free)
+    assert np.array_equal(res.positions[fixed_new], adaptive.rest_positions[fixed_new])
+    # on one connectivity (no retriangulation) the growing step keeps the energy monotone and its
+    # factorisations counted
+    plain = wm.WillmoreFairing(x, f, fixed=~free, step_size=1.0, adaptive_step=True)
+    plain.run(20)
+    history = np.array(plain.energy_history)
+    assert np.all(np.diff(history) <= 0.0) and history[-1] < 0.5 * history[0]
+    assert plain.factorizations > 1 and plain.h > plain.h_min
+
+
 def test_a_good_patch_changes_little():
     """The 30° cap's own triangulation (not flattened): hardly anything to do."""
     m = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
