@@ -658,6 +658,8 @@ def bench_sphere():
         row["REGULARIZE_20_steps"] = {"spread": spread(r.positions), "W": r.willmore_after}
         r = wm.willmore_fair(x0, f, steps=200, tolerance=1e-7)
         row["REGULARIZE_tolerance_1e-7"] = {"steps": r.steps, "spread": spread(r.positions)}
+        r = wm.willmore_fair(x0, f, steps=200, adaptive_step=True)
+        row["REGULARIZE_adaptive_step"] = {"steps": r.steps, "spread": spread(r.positions), "W": r.willmore_after}
         out[f"perturbed_amp{amp}_seed{seed}"] = row
     out["bars"] = {"radius_std": 1e-3, "W_abs": 0.05, "normal_move": 1e-4}
     return out
@@ -729,8 +731,11 @@ def summary(r):
                                              "pass_mean": abs(clean["radial_mean"]) < 1e-4,
                                              "pass_max": clean["radial_max"] < 1e-4}
     spreads = {k: v["REGULARIZE"]["spread"] for k, v in sph.items() if k.startswith("perturbed")}
+    adaptive = {k: v["REGULARIZE_adaptive_step"]["spread"] for k, v in sph.items() if k.startswith("perturbed")}
     out["perturbed_icosphere_radius_std"] = {"converged": spreads, "bar": 1e-3,
-                                             "pass": {k: s < 1e-3 for k, s in spreads.items()}}
+                                             "pass": {k: s < 1e-3 for k, s in spreads.items()},
+                                             "converged_adaptive_step": adaptive,
+                                             "pass_adaptive_step": {k: s < 1e-3 for k, s in adaptive.items()}}
     nef = r["scaling"].get("nefertiti_100k")
     if nef:
         # CPU time sums all threads (numpy's BLAS may use both cores), so the bar is on wall time

@@ -262,6 +262,19 @@ def test_perturbed_icosphere_converges_to_a_sphere(amp, seed, tolerance):
         assert _radius_spread(relax.positions) > 1.2e-3
 
 
+@pytest.mark.parametrize("amp, seed", [(0.1, 1), (0.1, 2), (0.2, 0), (0.2, 1), (0.2, 3)])
+def test_perturbed_icosphere_converges_to_a_sphere_with_the_adaptive_step(amp, seed):
+    """Run to the minimiser with the adaptive step and the default early stop (1e-6): every case settles in
+    at most 20 steps at a radius std of 1.3–2.6e-4 (the fixed step stops at 4.4e-4 … 1.44e-3 after 28–53
+    steps: the slow ellipsoidal mode), W at the icosphere's own −0.0147, the volume kept."""
+    x0, f = _radial_noise(level=4, amp=amp, seed=seed)
+    result = wm.willmore_fair(x0, f, steps=200, step_size=1.0, adaptive_step=True)
+    assert result.converged and result.steps <= 20
+    assert _radius_spread(result.positions) < 3e-4
+    assert result.willmore_after == pytest.approx(-0.0147, abs=2e-3)
+    assert result.volume_change == pytest.approx(0, abs=1e-9)
+
+
 def test_ten_steps_reach_low_energy():
     x0, f = _radial_noise(level=4, amp=0.2)
     solver = wm.WillmoreFairing(x0, f, step_size=1.0)
