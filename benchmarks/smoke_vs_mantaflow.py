@@ -41,6 +41,11 @@ Two scenes, each baked by both solvers:
   dashed, both relative to frame 7) to ``out/smoke_vs_mantaflow_vorticity.svg``
   (and a PNG when matplotlib is installed; docs/images/ holds a copy of the SVG).
 
+* **rings** (head-on collision): the same puff from below and, at the same time, one blowing down from
+  a disc 1.2 m up: the two rings travel towards each other and meet at mid-height, where their
+  opposite vorticity comes together (a grid's numerical diffusion cancels it there). The same
+  measures, ``collision_*_kept_*`` (frame 7 → last), ``out/smoke_vs_mantaflow_collision.csv`` and ``.svg``.
+
 Mantaflow in the ``bpy`` wheel needs ``/work/shared/tools/manta_bpy_fix.py``
 (its types are built before their base classes are registered; see that
 file). Each Mantaflow bake runs in a child process of this script (a second
@@ -71,6 +76,8 @@ BOX_MIN = np.array([-0.5, -0.5, 0.0])
 BOX_MAX = np.array([0.5, 0.5, 1.5])
 FPS = 24
 PUFF_FRAMES = 6
+# the puffs of each vortex scene: (height of the disc emitter m, vertical velocity m/s)
+PUFFS = {"ring": [(0.3, 1.0)], "rings": [(0.3, 1.0), (1.2, -1.0)]}
 MANTA_FIX = Path(os.environ.get("DDG_MANTA_FIX", "/work/shared/tools/manta_bpy_fix.py"))
 
 
@@ -163,27 +170,32 @@ def manta_child(scene, frames, resolution, cache):
     ds.cache_data_format = "UNI"
     ds.cache_frame_start, ds.cache_frame_end = 1, frames
     ds.use_adaptive_timesteps = False
-    if scene == "ring":
+    if scene in PUFFS:
         ds.alpha = 0.0
         ds.beta = 0.0
         ds.vorticity = 0.0
-        bpy.ops.mesh.primitive_cylinder_add(radius=0.15, depth=0.06, location=(0.0, 0.0, 0.3))
+        for z, vz in PUFFS[scene]:
+            bpy.ops.mesh.primitive_cylinder_add(radius=0.15, depth=0.06, location=(0.0, 0.0, z))
+            fs = bpy.context.object.modifiers.new("Fluid", "FLUID")
+            fs.fluid_type = "FLOW"
+            fs = fs.flow_settings
+            fs.flow_type = "SMOKE"
+            fs.flow_behavior = "INFLOW"
+            fs.temperature = 0.0
+            fs.use_initial_velocity = True
+            fs.velocity_coord = (0.0, 0.0, vz)
+            fs.use_inflow = True
+            fs.keyframe_insert("use_inflow", frame=PUFF_FRAMES)
+            fs.use_inflow = False
+            fs.keyframe_insert("use_inflow", frame=PUFF_FRAMES + 1)
     else:
         bpy.ops.mesh.primitive_ico_sphere_add(radius=0.1, subdivisions=2, location=(0.0, 0.0, 0.2))
-    em = bpy.context.object
-    mf = em.modifiers.new("Fluid", "FLUID")
-    mf.fluid_type = "FLOW"
-    fs = mf.flow_settings
-    fs.flow_type = "SMOKE"
-    fs.flow_behavior = "INFLOW"
-    fs.temperature = 1.0 if scene == "plume" else 0.0
-    if scene == "ring":
-        fs.use_initial_velocity = True
-        fs.velocity_coord = (0.0, 0.0, 1.0)
-        fs.use_inflow = True
-        fs.keyframe_insert("use_inflow", frame=PUFF_FRAMES)
-        fs.use_inflow = False
-        fs.keyframe_insert("use_inflow", frame=PUFF_FRAMES + 1)
+        mf = bpy.context.object.modifiers.new("Fluid", "FLUID")
+        mf.fluid_type = "FLOW"
+        fs = mf.flow_settings
+        fs.flow_type = "SMOKE"
+        fs.flow_behavior = "INFLOW"
+        fs.temperature = 1.0
     with bpy.context.temp_override(active_object=dom, object=dom, selected_objects=[dom], scene=sc):
         t0 = time.perf_counter()
         bpy.ops.fluid.bake_all()
@@ -237,17 +249,19 @@ def ours(scene, frames, cells, dims=None):
         emitter = Emitter(*icosphere(0.1, (0.0, 0.0, 0.2)), rate=1.0, temperature=10.0)
         sim = SmokeSimulation(tm, emitters=[emitter], frame_dt=1.0 / FPS, substeps=1)
     else:
-        emitter = Emitter(*cylinder(0.15, 0.06, (0.0, 0.0, 0.3)), rate=1.0, temperature=0.0, velocity=(0.0, 0.0, 1.0))
-        sim = SmokeSimulation(tm, emitters=[emitter], buoyancy_density=0.0, buoyancy_temperature=0.0,
+        emitters = [Emitter(*cylinder(0.15, 0.06, (0.0, 0.0, z)), rate=1.0, temperature=0.0, velocity=(0.0, 0.0, vz))
+                    for z, vz in PUFFS[scene]]
+        sim = SmokeSimulation(tm, emitters=emitters, buoyancy_density=0.0, buoyancy_temperature=0.0,
                               frame_dt=1.0 / FPS, substeps=1)
     step_seconds, z, cfl, star2_energy = [], [], [], []
     if dims is not None:
         centres, dx = cell_centres(dims)
         pts = centres.reshape(-1, 3)
     for f in range(2, frames + 1):  # frame 1 is the initial state
-        if scene == "ring" and f == PUFF_FRAMES + 1:
-            emitter.velocity[:] = 0.0
-            emitter.rate = 0.0
+        if scene in PUFFS and f == PUFF_FRAMES + 1:
+            for emitter in emitters:
+                emitter.velocity[:] = 0.0
+                emitter.rate = 0.0
         t = time.perf_counter()
         sim.step()
         step_seconds.append(time.perf_counter() - t)
@@ -386,6 +400,28 @@ def main():
             fig.savefig(out / "smoke_vs_mantaflow_vorticity.png", dpi=120)
         except ImportError:
             pass
+        # two coaxial rings meeting head-on: their opposite vorticity meets at mid-height
+        rings_cache = str(tmp / "rings")
+        m_rings = run_manta("rings", args.ring_frames, args.resolution, rings_cache)
+        m_col = manta_measures(rings_cache, args.ring_frames)
+        o_col = ours("rings", args.ring_frames, cells, dims=tuple(m_rings["dims"]))["vorticity"]
+        kept_col_ours = {k: kept(o_col, k) for k in keys}
+        kept_col_manta = {k: kept(m_col, k) for k in keys}
+        for k in ("vorticity", "enstrophy"):
+            print(f"rings (head-on): {k} frame 7 → frame {args.ring_frames}: ours ×{kept_col_ours[k]:.3g}, "
+                  f"Mantaflow ×{kept_col_manta[k]:.3g}", flush=True)
+        zc_ours = np.array([x["vorticity"] for x in o_col])
+        zc_manta = np.array([x["vorticity"] for x in m_col])
+        write_svg_plot(out / "smoke_vs_mantaflow_collision.svg", frames,
+                       {"ours (simplicial, ν = 0)": zc_ours / zc_ours[i0], "Mantaflow": zc_manta / zc_manta[i0]},
+                       {"ours: enstrophy": np.array([x["enstrophy"] for x in o_col]) / o_col[i0]["enstrophy"],
+                        "Mantaflow: enstrophy": np.array([x["enstrophy"] for x in m_col]) / m_col[i0]["enstrophy"]},
+                       title=f"two rings head-on, {cells} cells: ∫|ω| and enstrophy after frame {PUFF_FRAMES + 1}",
+                       marker=PUFF_FRAMES + 1)
+        with open(out / "smoke_vs_mantaflow_collision.csv", "w") as f:
+            f.write("frame," + ",".join(f"{who}_{k}" for who in ("ours", "mantaflow") for k in keys) + "\n")
+            for fr, a, b in zip(frames, o_col, m_col):
+                f.write(f"{fr}," + ",".join(f"{x[k]:.6g}" for x in (a, b) for k in keys) + "\n")
         result = {"tets": o["tets"], "cells": cells, "ours_ms_per_frame": round(ours_ms, 2),
                   "mantaflow_ms_per_frame": round(manta_ms, 2), "ratio": round(ours_ms / manta_ms, 3),
                   "vorticity_kept_ours": round(kept_ours["vorticity"], 4),
@@ -397,6 +433,10 @@ def main():
                   "energy_all_cells_kept_mantaflow": round(kept_manta["energy_all"], 4),
                   "ours_star2_energy_kept": round(o_ring["star2_energy"][-1] / o_ring["star2_energy"][i0], 4),
                   "ours_ring_max_cfl": o_ring["max_cfl"],
+                  "collision_vorticity_kept_ours": round(kept_col_ours["vorticity"], 4),
+                  "collision_vorticity_kept_mantaflow": round(kept_col_manta["vorticity"], 4),
+                  "collision_enstrophy_kept_ours": round(kept_col_ours["enstrophy"], 4),
+                  "collision_enstrophy_kept_mantaflow": round(kept_col_manta["enstrophy"], 4),
                   "tet_mesh_seconds": round(o["tet_mesh_seconds"], 2), "frames": args.frames,
                   "ring_frames": args.ring_frames, "load_average": round(os.getloadavg()[0], 2)}
         print(json.dumps(result))
