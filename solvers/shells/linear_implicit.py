@@ -22,7 +22,10 @@ Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here with a di
 the clearance of the ground or a collider (:meth:`.contact.ShellColliders.contacts`) has the normal
 component of ``v₁`` relative to the collider prescribed so that it lands on the offset surface, and its
 tangential velocity reduced by Coulomb friction with the constraint's own impulse
-``λ = n·(A Δv − b)`` (N·s, outward; ``|Δv_t| ≤ μ λ / m``). A constraint that pulls (``λ < 0``) is left out
+``λ = n·(A Δv − b)`` (N·s, outward; ``|Δv_t| ≤ μ λ / m``); one that friction stops sticks: from the next
+substep on its whole velocity is prescribed (the collider's) in the solve, so static friction holds
+the sheet consistently, until the tangential impulse that takes leaves the cone ``μ λ`` and it slides
+again (Baraff & Witkin's lagged stick–slip). A constraint that pulls (``λ < 0``) is left out
 of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
 a vertex leaving the collider is not held to it. Vertices that still end
 behind a collider surface are projected onto it (counted in ``stats['contact_fallbacks']``).
@@ -91,6 +94,7 @@ class LinearlyImplicitStepper:
     def __init__(self, sim):
         self.sim = sim
         self._released = np.zeros(0, np.int64)  # contact vertices whose constraint pulled last substep
+        self._sticking = np.zeros(0, np.int64)  # contact vertices held by static friction
         self._order = None
         self._inverse = None
 
@@ -173,30 +177,47 @@ class LinearlyImplicitStepper:
             inward = np.einsum("ij,ij->i", v0[contact[0]] - contact[3], contact[2]) < 0.0
             keep = ~np.isin(contact[0], self._released) | inward
             contact = tuple(c[keep] for c in contact) if keep.any() else None
+        stick = np.zeros(0, bool)
         if contact is not None:
             ids, target, normal, cvel, mu = contact
             # v₁·n relative to the collider that lands the vertex on the offset surface
             vn = np.einsum("ij,ij->i", target - x0[ids], normal) / h
             filt[ids] = np.eye(3) - normal[:, :, None] * normal[:, None, :]
             z[ids] = (vn - np.einsum("ij,ij->i", v0[ids], normal))[:, None] * normal
+            # static friction: the vertices that stuck last substep move with the collider (all three
+            # components prescribed in the solve) until the tangential impulse that takes exceeds μ λ
+            stick = np.isin(ids, self._sticking)
+            filt[ids[stick]] = 0.0
+            z[ids[stick]] = cvel[stick] + vn[stick, None] * normal[stick] - v0[ids[stick]] \
+                - np.einsum("ij,ij->i", cvel[stick], normal[stick])[:, None] * normal[stick]
         S = _block_diagonal(filt)
         zf = z.ravel()
         system = S @ A @ S + (sp.identity(3 * n, format="csr") - S)
         dv = self._factor_solve(system, S @ (b - A @ zf) + zf)
         self._released = np.zeros(0, np.int64)
+        self._sticking = np.zeros(0, np.int64)
         v1 = v0 + dv.reshape(n, 3)
         n_contacts = 0
         if contact is not None:
             ids, target, normal, cvel, mu = contact
             n_contacts = len(ids)
-            impulse = np.einsum("ij,ij->i", (A @ dv - b).reshape(n, 3)[ids], normal)
+            reaction = (A @ dv - b).reshape(n, 3)[ids]  # the constraint impulse N·s on each contact vertex
+            impulse = np.einsum("ij,ij->i", reaction, normal)
             self._released = ids[impulse < 0.0]
+            budget = mu * np.maximum(impulse, 0.0)
+            # sticking vertices: keep sticking while the tangential impulse stays within the cone
+            held = np.linalg.norm(reaction - impulse[:, None] * normal, axis=1)
+            still = stick & (held <= budget) & (impulse > 0.0)
+            # sliding vertices: Coulomb friction on the tangential velocity relative to the collider
             rel = v1[ids] - cvel
             tangential = rel - np.einsum("ij,ij->i", rel, normal)[:, None] * normal
             speed = np.linalg.norm(tangential, axis=1)
-            budget = mu * np.maximum(impulse, 0.0) / m[ids]
-            scale = np.where(speed > budget, 1.0 - budget / np.maximum(speed, 1e-300), 0.0)
-            v1[ids] -= (1.0 - scale)[:, None] * tangential
+            slowing = budget / m[ids]
+            scale = np.where(speed > slowing, 1.0 - slowing / np.maximum(speed, 1e-300), 0.0)
+            sliding = ~stick
+            v1[ids[sliding]] -= ((1.0 - scale[sliding])[:, None] * tangential[sliding])
+            stopped = sliding & (scale == 0.0) & (impulse > 0.0)  # friction took all of it: it sticks now
+            self._sticking = ids[still | stopped]
         x1 = x0 + h * v1
         x1[pins] = pin_now
         a1 = (v1 - v0) / h
