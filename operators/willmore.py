@@ -484,8 +484,9 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
         description=(
             "Double the step after every step the line search takes in full (halve it after a much shortened "
             "one), up to 1000 × Step Size, so the fairing reaches its minimiser within Steps. On by default in "
-            "Edit Mode, where the unselected rest holds the shape (hole filling: the G1 fill is the minimiser); "
-            "off in Object Mode and with Animate, where Steps × Step Size is how far the flow goes"
+            "Edit Mode when unselected vertices hold the shape (hole filling: the G1 fill is the minimiser); "
+            "off in Object Mode, with Animate or with everything selected, where Steps × Step Size is how far "
+            "the flow goes"
         ),
     )
     remesh_patch: BoolProperty(
@@ -568,8 +569,10 @@ class OBJECT_OT_ddg_willmore_fair(BakeOperatorMixin, bpy.types.Operator):
             rest = _basis_positions(obj)
             if len(rest) != arrays.n_vertices:
                 raise BakeError(f"{obj.name}: its shape keys do not match its vertices")
-            if not self.properties.is_property_set("adaptive_step"):  # its default depends on the mode
-                self.adaptive_step = edit_mode and not self.animate
+            if not self.properties.is_property_set("adaptive_step"):
+                # its default: on for an Edit-Mode selection held by unselected vertices (a hole fill), off
+                # otherwise (Object Mode, Animate, everything selected: Steps × Step Size is how far to go)
+                self.adaptive_step = edit_mode and not self.animate and bool(fixed.any())
             adaptive = self.adaptive_step
             options = dict(step_size=self.step_size, preserve=self.preserve,
                            newton_iterations=self.newton_iterations, tolerance=self.tolerance,

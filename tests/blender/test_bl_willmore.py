@@ -451,6 +451,20 @@ def test_edit_mode_hole_fill_converges_with_the_defaults(scene, adaptive):
         assert error > 0.02  # measured 0.072 at the fixed step
 
 
+def test_edit_mode_with_everything_selected_takes_the_fixed_step(scene):
+    """Select all in Edit Mode: nothing holds the shape, so the adaptive step stays off by default and the
+    result is the Object-Mode flow's (Steps × Step Size is how far it goes)."""
+    obj, _ = _noisy_icosphere(scene, name="Edit")
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    assert bpy.ops.object.ddg_willmore_fair(steps=5) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    edit = _key_co(obj, "ddg_willmore")
+    other, _ = _noisy_icosphere(scene, name="Object")
+    assert bpy.ops.object.ddg_willmore_fair(steps=5) == {"FINISHED"}
+    assert np.abs(_key_co(other, "ddg_willmore") - edit).max() < 1e-6
+
+
 def test_edit_mode_retriangulation_interpolates_uvs_and_vertex_groups(scene):
     """The new patch faces continue the UV map and the new vertices get the vertex-group weights the
     old patch had there (barycentric, like the shape keys): with a planar UV map u = x, v = y and a
