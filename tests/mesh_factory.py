@@ -105,3 +105,19 @@ def grid_rectangle(nx: int, ny: int, length_x: float = 1.0, length_y: float = 1.
     a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
     return verts, faces.astype(np.int64)
+
+
+def sheet(n: int = 8, size: float = 1.0, z: float = 0.0, centre: bool = False):
+    """An ``n × n``-vertex flat sheet (:func:`grid_disk`) at height ``z``, centred on the z axis if asked."""
+    v, f = grid_disk(n - 1, size)
+    if centre:
+        v[:, :2] -= 0.5 * size
+    v[:, 2] += z
+    return v, f
+
+
+def inclined_plane(angle: float, half_size: float = 2.0):
+    """A square plane (two triangles) rising along +x by ``angle`` rad, through the origin: ``(4, 3), (2, 3)``."""
+    c, s, r = np.cos(angle), np.sin(angle), half_size
+    v = np.array([[-r * c, -r, -r * s], [r * c, -r, r * s], [r * c, r, r * s], [-r * c, r, -r * s]])
+    return v, np.array([[0, 1, 2], [0, 2, 3]])

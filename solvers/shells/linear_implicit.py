@@ -38,7 +38,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .contact import ground_contacts
-from .forces import bending_damping_matrix
+from .forces import _stencil_matrix, bending_damping_matrix
 from .integrators import _is_spring_term, spring_gauss_newton_hessian
 
 __all__ = ["LinearlyImplicitStepper", "psd_stiffness"]
@@ -49,8 +49,6 @@ def _hinge_gauss_newton(term, x) -> sp.csr_matrix:
     _, g, ids = term.hinge_angle_gradients(x)
     weights = 2.0 * np.asarray(term.rest_weights, float)
     gflat = g.reshape(len(g), 12)
-    from .forces import _stencil_matrix
-
     return _stencil_matrix(weights[:, None, None] * gflat[:, :, None] * gflat[:, None, :], ids, term.n_vertices)
 
 

@@ -6,7 +6,7 @@ open), Coulomb friction on a slope, self-collision; the contact energies of the 
 import numpy as np
 import pytest
 
-from mesh_factory import grid_disk, icosphere
+from mesh_factory import grid_disk, icosphere, inclined_plane, sheet
 from solvers.shells import MATERIAL_PRESETS, ShellMaterial
 from solvers.shells.contact import (ShellColliders, build_contact_potential, closest_points_barycentric,
                                     contact_penalty, point_triangle_distance, subdivide_large_triangles)
@@ -14,14 +14,6 @@ from solvers.shells.simulation import ShellInputError, ShellSimulation
 
 SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
 LIMP = ShellMaterial.from_rigidities(0.1, 1.0e-7, 200.0, 0.3)  # cloth that barely resists bending
-
-
-def sheet(n=8, size=1.0, z=0.0, centre=False):
-    v, f = grid_disk(n - 1, size)
-    if centre:
-        v[:, :2] -= 0.5 * size
-    v[:, 2] += z
-    return v, f
 
 
 def test_closest_points_match_dense_sampling():
@@ -92,9 +84,7 @@ def test_cloth_draped_on_a_sphere_stays_outside():
 
 def _slope(angle, mu):
     """A 4 m × 4 m inclined plane (two triangles, rising along +x by ``angle``)."""
-    c, s = np.cos(angle), np.sin(angle)
-    pv = np.array([[-2 * c, -2, -2 * s], [2 * c, -2, 2 * s], [2 * c, 2, 2 * s], [-2 * c, 2, -2 * s]])
-    return ShellColliders(pv, [[0, 1, 2], [0, 2, 3]], thickness=0.0, friction=mu)
+    return ShellColliders(*inclined_plane(angle), thickness=0.0, friction=mu)
 
 
 @pytest.mark.parametrize("mu,slides", [(0.0, True), (0.8, False)])

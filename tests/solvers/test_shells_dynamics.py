@@ -4,7 +4,7 @@ damping, wind, plasticity, the prefactored inexact Newton and its exact fallback
 import numpy as np
 import pytest
 
-from mesh_factory import grid_disk
+from mesh_factory import sheet
 from solvers.shells import (CubicShellBending, DiscreteShellBending, EdgeSpringMembrane, ShellEnergy,
                             ShellMaterial)
 from solvers.shells.forces import (WindField, bending_damping_forces, bending_damping_matrix,
@@ -14,12 +14,6 @@ from solvers.shells.simulation import ShellInputError, ShellSimulation, ShellSim
 
 # a soft, light sheet: stretch rigidity 200 N/m, bending rigidity 1e-4 N·m, 0.1 kg/m²
 SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
-
-
-def sheet(n=8, size=1.0, z=0.0):
-    v, f = grid_disk(n - 1, size)
-    v[:, 2] += z
-    return v, f
 
 
 def test_lumped_masses_are_a_third_of_the_incident_area():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesh_factory import grid_disk, icosphere
+from mesh_factory import icosphere, inclined_plane, sheet
 from solvers.shells import MATERIAL_PRESETS, ShellColliders, ShellMaterial, build_shell_energy
 from solvers.shells.linear_implicit import psd_stiffness
 from solvers.shells.simulation import ShellSimulation, interpolate_track
@@ -15,14 +15,6 @@ from solvers.shells.statics import static_solve
 
 SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
 LI = "LINEARLY_IMPLICIT"
-
-
-def sheet(n=8, size=1.0, z=0.0, centre=False):
-    v, f = grid_disk(n - 1, size)
-    if centre:
-        v[:, :2] -= 0.5 * size
-    v[:, 2] += z
-    return v, f
 
 
 def test_free_fall_is_backward_euler_exactly():
@@ -156,9 +148,7 @@ def test_cloth_draped_on_a_sphere_stays_outside_and_on_top(material):
 
 
 def _slope(angle, mu):
-    c, s = np.cos(angle), np.sin(angle)
-    pv = np.array([[-2 * c, -2, -2 * s], [2 * c, -2, 2 * s], [2 * c, 2, 2 * s], [-2 * c, 2, -2 * s]])
-    return ShellColliders(pv, [[0, 1, 2], [0, 2, 3]], thickness=0.0, friction=mu)
+    return ShellColliders(*inclined_plane(angle), thickness=0.0, friction=mu)
 
 
 @pytest.mark.parametrize("mu,slides", [(0.0, True), (0.8, False)])
