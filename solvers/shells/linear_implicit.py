@@ -18,8 +18,9 @@ and numerically damped (more substeps: less damping). Not energy-conserving: New
 
 Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here with a direct solver:
 ``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
-``Δv`` prescribed (they follow their track); a vertex that the explicit guess ``x₀ + h v₀`` brings within
-the clearance of the ground or a collider (:meth:`.contact.ShellColliders.contacts`) has the normal
+``Δv`` prescribed (they follow their track); a vertex that the guess ``x₀ + h (v₀ + h f_ext/m)``
+(gravity and wind alone) brings within the clearance of the ground or a collider, plus a band of a
+tenth of the sheet thickness (:meth:`.contact.ShellColliders.contacts`), has the normal
 component of ``v₁`` relative to the collider prescribed so that it lands on the offset surface, and its
 tangential velocity reduced by Coulomb friction with the constraint's own impulse
 ``λ = n·(A Δv − b)`` (N·s, outward; ``|Δv_t| ≤ μ λ / m``); one that friction stops sticks: from the next
@@ -27,8 +28,9 @@ substep on its whole velocity is prescribed (the collider's) in the solve, so st
 the sheet consistently, until the tangential impulse that takes leaves the cone ``μ λ`` and it slides
 again (Baraff & Witkin's lagged stick–slip). A constraint that pulls (``λ < 0``) is left out
 of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
-a vertex leaving the collider is not held to it. Vertices that still end
-behind a collider surface are projected onto it (counted in ``stats['contact_fallbacks']``).
+a vertex leaving the collider is not held to it. Vertices that still end inside the clearance (new
+contacts the guess did not see) are projected out after the step (counted in ``stats['contact_fallbacks']``)
+and constrained from the next substep on.
 """
 
 from __future__ import annotations
