@@ -14,7 +14,9 @@ ratio, and the max vertex deviation at the last frame, relative to the sheet siz
 Jacobian run against (a) the exact-Jacobian run and (b) a 4×-substep constant-Jacobian run (the
 convergence criterion of the issue: ≤ 1 %).
 
-Measured (2 shared cores, load 5–8, 6 frames, 2 substeps, tol 1e-7): 1,600 vertices 482 ms/step
+Measured (2 shared cores, load 0.3–1.1, 6 frames, 2 substeps, tol 1e-7, 14 Dec 2026): 1,600 vertices
+194 vs 507 ms/step (2.61×), 6,400 vertices 1.54 vs 3.40 s (2.21×), deviation from the 4×-substep run
+0.53 %. Earlier at load 5–8: 1,600 vertices 482 ms/step
 constant vs 1,268–1,771 ms/step exact (2.6–3.7×); 6,400 vertices 5.2 s vs 9.5 s (1.8×); deviation
 from the 4×-substep run 0.097 % of the size, from the exact-Jacobian run < 1e-6. The rubber membrane
 is ~10³ times stiffer than m/h², so every local rotation of the hinges makes the rest Jacobian stale
