@@ -470,6 +470,20 @@ def bench_smoothers(quick):
     }
 
 
+def _take_filled(obj, n_before):
+    """Positions ``(n, 3)``, triangles ``(m, 3)`` and the free mask of a triangulated, hole-filled Blender
+    object (the vertices from index ``n_before`` on are the fill's), then delete the object."""
+    me = obj.data
+    co = np.empty(3 * len(me.vertices))
+    me.vertices.foreach_get("co", co)
+    tri = np.empty(3 * len(me.polygons), np.int64)
+    me.polygons.foreach_get("vertices", tri)
+    bpy.data.objects.remove(obj)
+    free = np.zeros(len(me.vertices), bool)
+    free[n_before:] = True
+    return co.reshape(-1, 3), tri.reshape(-1, 3), free
+
+
 def blender_fan(level=4, cuts=0, beautify=False, cap_degrees=30.0):
     """The hole filled as a Blender user would: delete the cap, select the open boundary, Face › Fill
     (one n-gon), Poke Faces (a fan around one centre vertex), then optionally Subdivide (``cuts``) and
@@ -496,15 +510,7 @@ def blender_fan(level=4, cuts=0, beautify=False, cap_degrees=30.0):
     bpy.ops.mesh.select_all(action="SELECT")
     bpy.ops.mesh.quads_convert_to_tris()
     bpy.ops.object.mode_set(mode="OBJECT")
-    me = obj.data
-    co = np.empty(3 * len(me.vertices))
-    me.vertices.foreach_get("co", co)
-    tri = np.empty(3 * len(me.polygons), np.int64)
-    me.polygons.foreach_get("vertices", tri)
-    bpy.data.objects.remove(obj)
-    free = np.zeros(len(me.vertices), bool)
-    free[n0:] = True
-    return co.reshape(-1, 3), tri.reshape(-1, 3), free
+    return _take_filled(obj, n0)
 
 
 def blender_grid_fill(segments=32, rings=16, cap_degrees=33.75):
@@ -533,16 +539,9 @@ def blender_grid_fill(segments=32, rings=16, cap_degrees=33.75):
     bpy.ops.mesh.select_all(action="SELECT")
     bpy.ops.mesh.quads_convert_to_tris(quad_method="BEAUTY", ngon_method="BEAUTY")
     bpy.ops.object.mode_set(mode="OBJECT")
-    me = obj.data
-    co = np.empty(3 * len(me.vertices))
-    me.vertices.foreach_get("co", co)
-    tri = np.empty(3 * len(me.polygons), np.int64)
-    me.polygons.foreach_get("vertices", tri)
-    bpy.data.objects.remove(obj)
-    free = np.zeros(len(me.vertices), bool)
-    free[n0:] = True
+    co, tri, free = _take_filled(obj, n0)
     assert not rim[free[:n0]].any()
-    return co.reshape(-1, 3), tri.reshape(-1, 3), free
+    return co, tri, free
 
 
 def best_cone_error(x, f, centre):
