@@ -134,12 +134,17 @@ def _interpolate_vertex_groups(bm, old_verts, out_verts, remesh: PatchRemesh) ->
         return
     weights = sp.csr_matrix(remesh.weights)
     n_kept = len(remesh.kept)
+    # the rows that are not an identity row onto their own kept vertex (vectorised: meshes are large,
+    # the patch is small)
+    counts = np.diff(weights.indptr)
+    first = weights.indptr[:-1]
+    same = np.zeros(len(counts), bool)
+    one = np.flatnonzero(counts[:n_kept] == 1)
+    same[one] = (weights.indices[first[one]] == remesh.kept[one]) & (weights.data[first[one]] == 1.0)
     updates = []
-    for row in range(len(remesh.vertices)):
+    for row in np.flatnonzero(~same):
         lo, hi = weights.indptr[row], weights.indptr[row + 1]
         cols, data = weights.indices[lo:hi], weights.data[lo:hi]
-        if row < n_kept and len(cols) == 1 and cols[0] == remesh.kept[row] and data[0] == 1.0:
-            continue  # left where it was
         acc: dict[int, float] = {}
         for j, w in zip(cols, data):
             for group, value in old_verts[int(j)][deform].items():
