@@ -1,6 +1,7 @@
 """Simplicial smoke (ours) vs Blender's Mantaflow gas, in the same run (course notes ch. 9).
 
     .venv/bin/python benchmarks/smoke_vs_mantaflow.py [--resolution 32] [--frames 48] [--ring-frames 48]
+        [--collision-frames 120]
 
 Two scenes, each baked by both solvers:
 
@@ -41,10 +42,13 @@ Two scenes, each baked by both solvers:
   dashed, both relative to frame 7) to ``out/smoke_vs_mantaflow_vorticity.svg``
   (and a PNG when matplotlib is installed; docs/images/ holds a copy of the SVG).
 
-* **rings** (head-on collision): the same puff from below and, at the same time, one blowing down from
-  a disc 1.2 m up: the two rings travel towards each other and meet at mid-height, where their
-  opposite vorticity comes together (a grid's numerical diffusion cancels it there). The same
-  measures, ``collision_*_kept_*`` (frame 7 → last), ``out/smoke_vs_mantaflow_collision.csv`` and ``.svg``.
+* **rings** (head-on collision, ``--collision-frames``, default 120 = 5 s): the same puff from below and,
+  at the same time, one blowing down from a disc 1.2 m up: the two rings travel towards each other,
+  stretch as they meet at mid-height (both measures rise until about frame 45), then their opposite
+  vorticity lies side by side in the mid-plane, where a grid's numerical diffusion cancels it —
+  Σ|ω| falls only through such cancellation, so this is the case that shows it. The same measures,
+  ``collision_*_kept_*`` (frame 7 → last), ``collision_vorticity_peak_*`` (the largest Σ|ω| over the
+  frames relative to frame 7), ``out/smoke_vs_mantaflow_collision.csv`` and ``.svg``.
 
 Mantaflow in the ``bpy`` wheel needs ``/work/shared/tools/manta_bpy_fix.py``
 (its types are built before their base classes are registered; see that
@@ -329,6 +333,7 @@ def main():
     ap.add_argument("--resolution", type=int, default=32)
     ap.add_argument("--frames", type=int, default=48)
     ap.add_argument("--ring-frames", type=int, default=48)
+    ap.add_argument("--collision-frames", type=int, default=120)
     ap.add_argument("--manta-child")
     ap.add_argument("--cache")
     args = ap.parse_args()
@@ -402,17 +407,18 @@ def main():
             pass
         # two coaxial rings meeting head-on: their opposite vorticity meets at mid-height
         rings_cache = str(tmp / "rings")
-        m_rings = run_manta("rings", args.ring_frames, args.resolution, rings_cache)
-        m_col = manta_measures(rings_cache, args.ring_frames)
-        o_col = ours("rings", args.ring_frames, cells, dims=tuple(m_rings["dims"]))["vorticity"]
+        m_rings = run_manta("rings", args.collision_frames, args.resolution, rings_cache)
+        m_col = manta_measures(rings_cache, args.collision_frames)
+        o_col = ours("rings", args.collision_frames, cells, dims=tuple(m_rings["dims"]))["vorticity"]
+        col_frames = list(range(2, args.collision_frames + 1))
         kept_col_ours = {k: kept(o_col, k) for k in keys}
         kept_col_manta = {k: kept(m_col, k) for k in keys}
         for k in ("vorticity", "enstrophy"):
-            print(f"rings (head-on): {k} frame 7 → frame {args.ring_frames}: ours ×{kept_col_ours[k]:.3g}, "
+            print(f"rings (head-on): {k} frame 7 → frame {args.collision_frames}: ours ×{kept_col_ours[k]:.3g}, "
                   f"Mantaflow ×{kept_col_manta[k]:.3g}", flush=True)
         zc_ours = np.array([x["vorticity"] for x in o_col])
         zc_manta = np.array([x["vorticity"] for x in m_col])
-        write_svg_plot(out / "smoke_vs_mantaflow_collision.svg", frames,
+        write_svg_plot(out / "smoke_vs_mantaflow_collision.svg", col_frames,
                        {"ours (simplicial, ν = 0)": zc_ours / zc_ours[i0], "Mantaflow": zc_manta / zc_manta[i0]},
                        {"ours: enstrophy": np.array([x["enstrophy"] for x in o_col]) / o_col[i0]["enstrophy"],
                         "Mantaflow: enstrophy": np.array([x["enstrophy"] for x in m_col]) / m_col[i0]["enstrophy"]},
@@ -420,7 +426,7 @@ def main():
                        marker=PUFF_FRAMES + 1)
         with open(out / "smoke_vs_mantaflow_collision.csv", "w") as f:
             f.write("frame," + ",".join(f"{who}_{k}" for who in ("ours", "mantaflow") for k in keys) + "\n")
-            for fr, a, b in zip(frames, o_col, m_col):
+            for fr, a, b in zip(col_frames, o_col, m_col):
                 f.write(f"{fr}," + ",".join(f"{x[k]:.6g}" for x in (a, b) for k in keys) + "\n")
         result = {"tets": o["tets"], "cells": cells, "ours_ms_per_frame": round(ours_ms, 2),
                   "mantaflow_ms_per_frame": round(manta_ms, 2), "ratio": round(ours_ms / manta_ms, 3),
@@ -437,6 +443,9 @@ def main():
                   "collision_vorticity_kept_mantaflow": round(kept_col_manta["vorticity"], 4),
                   "collision_enstrophy_kept_ours": round(kept_col_ours["enstrophy"], 4),
                   "collision_enstrophy_kept_mantaflow": round(kept_col_manta["enstrophy"], 4),
+                  "collision_vorticity_peak_ours": round(float(zc_ours[i0:].max() / zc_ours[i0]), 4),
+                  "collision_vorticity_peak_mantaflow": round(float(zc_manta[i0:].max() / zc_manta[i0]), 4),
+                  "collision_frames": args.collision_frames,
                   "tet_mesh_seconds": round(o["tet_mesh_seconds"], 2), "frames": args.frames,
                   "ring_frames": args.ring_frames, "load_average": round(os.getloadavg()[0], 2)}
         print(json.dumps(result))

@@ -7,7 +7,7 @@ a harmonic flux field, ch. 9 §4.5), with the disk a no-slip wall
 (``no_slip_obstacles``). Viscosity grows from the top channel down:
 Re = U D / ν = 200, 60 and 15. Bands of dye enter with the fluid. At Re 200
 and 60 the disk sheds alternating vortices that fold the bands into a street
-(measured St = f D / U = 0.238 at Re 200 on this mesh, see
+(measured St = f D / U = 0.269 at Re 200 on this mesh, see
 ``tests/solvers/test_fluid_inflow.py``); at Re 15 the wake stays a steady,
 symmetric pair. Each channel is baked by ``object.ddg_smoke_bake`` into
 ``<channel>_ddg_smoke`` with ``dye_####`` per frame, shown by its material.
@@ -26,7 +26,7 @@ import _smoke  # noqa: E402
 
 FRAMES = 72  # 3 s at 24 fps: the street fills the channel
 RENDER_FRAME = 72
-LENGTH, WIDTH, SPACING = 2.0, 0.5, 0.025
+LENGTH, WIDTH, SPACING = 2.0, 0.5, 0.0125  # 8 edges per diameter: coarser walls do not separate
 DISK_X, DISK_Y, DISK_R = 0.4, 0.004, 0.05  # the disk sits a hair off the axis: the street starts within a second
 SPEED = 1.0
 REYNOLDS = (200.0, 60.0, 15.0)

@@ -51,8 +51,17 @@ The 2D version of ch. 9's integrator (Fig. 6), on the DEC library
      (a hole), with ``c_k`` from the hole's wall circulation, a constant of
      the inviscid motion (Kelvin; ch. 9 §4.6's harmonic part:
      :attr:`SurfaceFluid.hole_circulations`, default 0); closed surfaces
-     pin one vertex (the constant null space; ``Σ Ω = 0`` there; the two
-     harmonic fields of a torus are not added: zero net flow around it).
+     pin one vertex (the constant null space; ``Σ Ω = 0`` there). Closed
+     surfaces of genus g ≥ 1 (flat tori, embedded tori) also carry the 2g
+     harmonic fields ``H`` (:func:`solvers.dec.harmonic_basis`: ``d1 H = 0``,
+     ``d0ᵀ⋆1 H = 0``, ``⋆1``-orthonormal; §4.6): ``U = d0 ψ + H c`` with the
+     coefficients :attr:`SurfaceFluid.harmonic_coefficients` constant in
+     free motion (Kelvin on the non-contractible loops; ``ΔH = 0``, so
+     viscosity leaves them too) and changed only by the harmonic part of a
+     force, ``c += h Hᵀ⋆1 F``. A uniform stream on a flat torus is such a
+     field (:meth:`SurfaceFluid.harmonic_coefficients_of`). The harmonic part is curl free, so
+     like the inflow field of §4.5 it is left out of the loops' circulation
+     and only carries the backtracking.
 
 Boundaries (ch. 9 §4.5, inviscid slip): boundary vertices store the
 vorticity of their truncated (half) dual cell, whose loop runs along the wall
@@ -356,6 +365,17 @@ class SurfaceFluid:
         self.fluxes = np.zeros(ne)
         self._vertex_velocity = np.zeros((nv, 3))
         self._vertex_gradient = np.zeros((nv, 3, 3)) if interpolation == "gradient" else None
+        self._loop_velocity, self._loop_gradient = self._vertex_velocity, self._vertex_gradient
+        self.harmonic_fields = np.zeros((ne, 0))
+        self._harmonic_coefficients = np.zeros(0)
+        if self.closed and cx.euler_characteristic < 2:  # a torus or higher genus (§4.6)
+            from ..dec import harmonic_basis
+
+            try:
+                self.harmonic_fields = harmonic_basis(cx, stars)
+            except np.linalg.LinAlgError:  # ⋆1 not positive enough for a ⋆1-orthonormal basis: flow without them
+                self.harmonic_fields = np.zeros((ne, 0))
+            self._harmonic_coefficients = np.zeros(self.harmonic_fields.shape[1])
         self.time = 0.0
         self._visc_cache = {}
         # inflow / outflow (§4.5): none until set_boundary_flux
@@ -799,10 +819,85 @@ class SurfaceFluid:
         """``(E,)`` fluxes ``d0 ψ_h`` of the harmonic inflow/outflow field (zeros without one)."""
         return self.d0 @ self.inflow_stream_function
 
+    @property
+    def harmonic_coefficients(self) -> np.ndarray:
+        """``(2g,)`` coefficients ``c`` of the harmonic fields (m²/s: ``U = d0ψ + H c`` with ``⋆1``-orthonormal
+        ``H``) on a closed surface of genus g ≥ 1; empty otherwise (module docstring, step 6)."""
+        return self._harmonic_coefficients.copy()
+
+    @harmonic_coefficients.setter
+    def harmonic_coefficients(self, values):
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if values.shape != self._harmonic_coefficients.shape:
+            raise ValueError(f"this surface has {len(self._harmonic_coefficients)} harmonic fields")
+        if not np.all(np.isfinite(values)):
+            raise ValueError("harmonic coefficients must be finite")
+        self._harmonic_coefficients = values.copy()
+        self._update_velocity()
+
+    def edge_fluxes_of(self, velocity) -> np.ndarray:
+        """``(E,)`` fluxes (m²/s) of a velocity function ``velocity((p, 3)) -> (p, 3)`` across every edge (midpoint
+        rule, exact for a uniform field; in the sign of ``d0 ψ``: across the sorted edge ``a → b`` from its right to its
+        left), averaged over the edge's faces. On a flat torus the midpoint and edge vector are unwrapped."""
+        cx = self.complex
+        corners = self.corners  # (F, 3, 3) sorted corners, unwrapped on tori
+        faces = self.sorted_faces
+        of = cx.faces
+        if self.mode in ("periodic", "planar"):
+            normal = np.tile([0.0, 0.0, 1.0], (len(of), 1))
+        else:
+            x = self.positions
+            normal = np.cross(x[of[:, 1]] - x[of[:, 0]], x[of[:, 2]] - x[of[:, 0]])
+            normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        total = np.zeros(cx.n_edges)
+        count = np.zeros(cx.n_edges)
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            vec = corners[:, j] - corners[:, i]
+            mid = 0.5 * (corners[:, j] + corners[:, i])
+            if self.mode == "periodic":
+                mid = mid.copy()
+                mid[:, :2] = np.mod(mid[:, :2], self.period)
+            u = np.asarray(velocity(mid), dtype=float).reshape(-1, 3)
+            flux = np.einsum("ij,ij->i", u, np.cross(vec, normal))
+            e = self._edge_lookup(faces[:, [i, j]])
+            np.add.at(total, e, flux)
+            np.add.at(count, e, 1.0)
+        return total / np.maximum(count, 1.0)
+
+    def _edge_lookup(self, pairs):
+        from ..dec.complex import _lookup_rows
+
+        return _lookup_rows(np.sort(pairs, axis=1), self.complex.edges, self.complex.n_vertices)
+
+    def harmonic_coefficients_of(self, velocity) -> np.ndarray:
+        """``(2g,)`` the harmonic part ``Hᵀ⋆1 U`` of a velocity function's edge fluxes (:meth:`edge_fluxes_of`): set
+        :attr:`harmonic_coefficients` to it for a stream round the torus (a uniform stream on a flat torus is harmonic)."""
+        if not self.harmonic_fields.shape[1]:
+            return np.zeros(0)
+        return self.harmonic_fields.T @ (self.star1 * self.edge_fluxes_of(velocity))
+
     def _update_velocity(self):
         self.fluxes = self.d0 @ self.stream_function
+        if self.harmonic_fields.shape[1]:
+            self.fluxes = self.fluxes + self.harmonic_fields @ self._harmonic_coefficients
         self._vertex_velocity = (self.velocity_matrix @ self.fluxes).reshape(-1, 3)
         self._vertex_gradient = (self.gradient_matrix @ self.fluxes).reshape(-1, 3, 3) if self.interpolation == "gradient" else None
+        # the loops' circulation is taken of the field without the harmonic inflow part (§4.5: the algorithm runs
+        # with zero boundary fluxes; only the backtracking sees the whole velocity). That part is curl free, so its
+        # exact circulation round every closed dual loop is zero; its interpolant's is not (O(h) near an obstacle),
+        # and counting it would seed vorticity into an irrotational flow past a disk (Fig. 7, ν = 0).
+        if self.inflow_stream_function.any() or self._harmonic_coefficients.any():
+            rot = self.d0 @ (self.stream_function - self.inflow_stream_function)
+            self._loop_velocity = (self.velocity_matrix @ rot).reshape(-1, 3)
+            self._loop_gradient = (self.gradient_matrix @ rot).reshape(-1, 3, 3) if self.interpolation == "gradient" else None
+        else:
+            self._loop_velocity, self._loop_gradient = self._vertex_velocity, self._vertex_gradient
+
+    def loop_field_at(self, points) -> np.ndarray:
+        """``(p, 3)`` the velocity at points without the harmonic inflow/outflow part (:meth:`set_boundary_flux`):
+        the field whose circulation round the backtracked dual loops is the new vorticity (= :meth:`velocity_at`
+        when there is no inflow)."""
+        return self.velocity_at(points, self._loop_velocity, self._loop_gradient)
 
     def poisson_residual(self) -> float:
         """``‖(Lψ − Ω)_free‖ / ‖Ω_free‖`` of the last stream-function solve."""
@@ -1000,6 +1095,11 @@ class SurfaceFluid:
         f = np.asarray(force_at(self.dual_points), dtype=float).reshape(-1, 3)
         wall = self._wall_param0 if self.n_wall_points else None
         self.vorticity = self.vorticity + dt * self.loop_circulations(self.dual_points, f, field_at=force_at, wall=wall)
+        if self.harmonic_fields.shape[1]:
+            # the force's harmonic part (§4.6): its dual-edge circulations are g_e = −⋆1 F_e (closed surface: one
+            # dual edge per edge, in edge order), so c += dt Hᵀ⋆1 F = −dt Hᵀ g
+            g = 0.5 * np.einsum("sk,sk->s", f[self.seg_i] + f[self.seg_j], self.seg_vec)
+            self._harmonic_coefficients = self._harmonic_coefficients - dt * (self.harmonic_fields.T @ g)
         self._solve_stream()
 
     def add_potential_force(self, potential_at, dt: float):
@@ -1036,9 +1136,11 @@ class SurfaceFluid:
             # (outlet points come from upstream, inlet points stay clamped on the inlet)
             p[self._wall_start:] = np.where(self._free_wall_points[:, None], wp, proj)
             wall = (kk, tt)
-        new = self.loop_circulations(p, wall=wall)
+        field = self.loop_field_at
+        new = self.loop_circulations(p, field(p), field_at=field, wall=wall)
         if self.update == "corrected":
-            corrected = self.vorticity + new - self.loop_circulations()
+            p0w = self._wall_param0 if self.n_wall_points else None
+            corrected = self.vorticity + new - self.loop_circulations(p0, field(p0), field_at=field, wall=p0w)
             # outlet cells take the circulation of the fluid arriving (Fig. 6 as printed): their stored Ω does not
             # enter the Poisson solve, so a remembered value would never be flushed out with the fluid
             corrected[self.outflow_vertices] = new[self.outflow_vertices]

@@ -137,7 +137,7 @@ def test_no_slip_wall_cells_take_the_sheet_and_keep_the_ring_circulation():
     """§4.5 bookkeeping for a sticky obstacle: the wall cells get Ω_b = (Lψ)_b (their wall pieces carry no
     circulation), the hole's wall circulation W moves into them (W → 0), so the sum over the hole's cells — the
     circulation round the ring of cells — is unchanged; the first viscous steps then shrink the wall slip."""
-    fl, _, _ = _channel(spacing=0.025, viscosity=1e-3, boundary="NO_SLIP_HOLES")
+    fl, _, _ = _channel(spacing=0.0125, viscosity=1e-3, boundary="NO_SLIP_HOLES")
     hole = fl.hole_vertex_sets[0]
     assert set(fl.no_slip_vertices) == set(hole)  # the outer walls slip, the inlet and outlet are open
     fl.hole_circulations = [0.05]  # some circulation round the disk, W = −0.05
@@ -162,16 +162,39 @@ def test_no_slip_wall_cells_take_the_sheet_and_keep_the_ring_circulation():
     s0 = slip()
     for _ in range(12):
         fl.step(1 / 24)
-    assert slip() < 0.8 * s0, (s0, slip())  # the boundary layer forms: measured 0.92 U → 0.68 U (a cell-thick layer)
+    # the boundary layer forms: measured 1.11 U → 0.59 U at h = 0.0125 (a cell-thick layer; at h = 0.025, 0.92 U → 0.76 U:
+    # the wall cells' sheet reaches the flow only by diffusion, ν h / h_mesh² = 7 % of it per step there)
+    assert slip() < 0.65 * s0, (s0, slip())
+
+
+def test_inviscid_flow_past_the_disk_stays_irrotational():
+    """Fig. 7 / §4.5: started with zero vorticity, inviscid flow past a disk stays irrotational — the loops'
+    circulation is taken of the field without the precomputed harmonic part (exactly curl free), so no step
+    seeds vorticity; the velocity is the potential flow at every step. (Counting the interpolated harmonic
+    field's circulation instead gave |ω| up to 650 1/s after 2 s at h = 0.04, U/D = 10 1/s.)"""
+    fl, _, _ = _channel(spacing=0.02, boundary="FREE_SLIP")
+    u0 = fl.vertex_velocities.copy()
+    for _ in range(24):
+        fl.step(1 / 24)
+    assert np.abs(fl.vorticity).max() < 1e-12
+    assert np.abs(fl.vertex_velocities - u0).max() < 1e-12 * SPEED
+    # the same field with a vortex in it: the vorticity it carries is kept (Σ Ω up to what leaves; none here yet)
+    fl.set_vorticity(lambda p: 5.0 * np.exp(-((p[:, 0] - 1.0) ** 2 + (p[:, 1] - 0.1) ** 2) / 0.05**2))
+    gamma0 = fl.vorticity.sum()
+    for _ in range(6):
+        fl.step(1 / 24)
+    assert abs(fl.vorticity.sum() - gamma0) < 1e-3 * abs(gamma0)
 
 
 def test_no_slip_disk_sheds_a_street_at_re_200_and_not_at_re_20():
     """Fig. 7: flow past a disk (D = 0.1 m, U = 1 m/s, 20 % blockage). Re = 200: periodic shedding, St ≈ 0.2–0.25;
-    Re = 20: a steady wake. Measured (h = 0.025 m, dt = 1/24 s): St 0.238 at Re 200, probe rms 0.42 vs 0.002 m/s."""
+    Re = 20: a steady wake. Needs 8 edges per diameter (h = 0.0125 m): vorticity enters the flow only from the
+    no-slip wall, and at h = 0.025 the wall layer is too thick to separate (a steady wake at Re 200, measured).
+    Measured (h = 0.0125 m, 7.5K vertices, dt = 1/24 s): St 0.269 at Re 200, probe rms 0.31 vs 0.0007 m/s at Re 20."""
     D = 2 * DISK[1]
     out = {}
     for re in (200.0, 20.0):
-        fl, _, _ = _channel(spacing=0.025, viscosity=SPEED * D / re, boundary="NO_SLIP_HOLES", max_rotation=1.0)
+        fl, _, _ = _channel(spacing=0.0125, viscosity=SPEED * D / re, boundary="NO_SLIP_HOLES", max_rotation=1.0)
         probe = np.array([[DISK[0][0] + 3 * D, 0.0, 0.0]])
         sig = []
         for _ in range(72):

@@ -253,3 +253,63 @@ def test_badly_shaped_mesh_falls_back_and_bad_input_is_refused():
         SurfaceFluid(bad, f)
     with pytest.raises(ValueError):
         SurfaceFluid(v, np.vstack([f, f[:1]]))  # duplicate face
+
+
+def _wrapped_centroid(fl, ref, radius=1.5):
+    """Centroid of ``ω − min ω`` within ``radius`` of ``ref`` on a flat torus (distances unwrapped), iterated 3×."""
+    w = fl.vorticity_density
+    per = fl.period
+    for _ in range(3):
+        d = np.mod(fl.positions[:, :2] - ref + 0.5 * per, per) - 0.5 * per
+        near = np.linalg.norm(d, axis=1) < radius
+        weight = (w - w.min())[near]
+        ref = ref + (weight[:, None] * d[near]).sum(axis=0) / weight.sum()
+    return ref
+
+
+def test_flat_torus_harmonic_fields_carry_a_uniform_stream_and_a_vortex_with_it(disc, sphere):
+    """§4.6 on a flat torus (genus 1): the two harmonic fields, a uniform stream as their combination (exact),
+    constant coefficients in free motion, Galilean invariance (a vortex in the stream moves with it), and the
+    harmonic part of a uniform force."""
+    pos, faces, off, per = periodic_triangle_grid(32, 32, (2 * np.pi, 2 * np.pi))
+    fl = SurfaceFluid(pos, faces, periodic=(off, per))
+    H = fl.harmonic_fields
+    assert H.shape[1] == 2
+    assert np.abs(fl.complex.d(1) @ H).max() < 1e-13 and np.abs(fl.d0.T @ (fl.star1[:, None] * H)).max() < 1e-12
+    assert np.allclose(H.T @ (fl.star1[:, None] * H), np.eye(2), atol=1e-12)
+    stream = np.array([0.6, 0.3, 0.0])
+    uniform = lambda p: np.tile(stream, (len(p), 1))  # noqa: E731
+    fl.harmonic_coefficients = fl.harmonic_coefficients_of(uniform)
+    # a uniform stream is harmonic on a flat torus: its fluxes and (linear-exact) vertex velocities are reproduced
+    assert np.abs(fl.fluxes - fl.edge_fluxes_of(uniform)).max() < 1e-12
+    assert np.abs(fl.vertex_velocities - stream).max() < 1e-12
+    c0 = fl.harmonic_coefficients
+    # the same vortex with and without the stream: after T it sits U T further along, same shape
+    centre = np.array([np.pi, np.pi])
+    vortex = lambda x: 3.0 * np.exp(-((x[:, 0] - centre[0]) ** 2 + (x[:, 1] - centre[1]) ** 2) / 1.0**2)  # noqa: E731
+    still = SurfaceFluid(pos, faces, periodic=(off, per))
+    for f in (fl, still):
+        f.set_vorticity(vortex)
+    # the backtracking freezes the field over a step, so a vortex carried by a stream is first order in dt (it lags
+    # and turns: measured 7.5 % / 1.8 % / 1.0 % of the displacement at dt = 0.2 / 0.05 / 0.025 on 48²)
+    T, dt = 2.0, 0.025
+    for _ in range(int(round(T / dt))):
+        fl.step(dt)
+        still.step(dt)
+    assert np.array_equal(fl.harmonic_coefficients, c0)  # Kelvin on the non-contractible loops
+    assert abs(fl.total_circulation()) < 1e-12
+    moved = _wrapped_centroid(fl, centre + stream[:2] * T) - _wrapped_centroid(still, centre)
+    assert np.linalg.norm(moved - stream[:2] * T) < 0.02 * np.linalg.norm(stream[:2] * T), moved  # measured 1.0 %
+    peak, peak_still = fl.vorticity_density.max(), still.vorticity_density.max()
+    assert abs(peak / peak_still - 1.0) < 0.02, (peak, peak_still)
+    # a uniform force accelerates the stream: its harmonic part is the uniform velocity change, no vorticity added
+    om = fl.vorticity.copy()
+    accel = np.array([0.2, -0.1, 0.0])
+    fl.add_force(lambda p: np.tile(accel, (len(p), 1)), 0.5)
+    expected = c0 + fl.harmonic_coefficients_of(lambda p: np.tile(0.5 * accel, (len(p), 1)))
+    assert np.allclose(fl.harmonic_coefficients, expected, rtol=0, atol=1e-12)
+    assert np.abs(fl.vorticity - om).max() < 1e-12
+    with pytest.raises(ValueError, match="2 harmonic fields"):
+        fl.harmonic_coefficients = [1.0]
+    # genus 0 and open surfaces have none
+    assert SurfaceFluid(*disc).harmonic_fields.shape[1] == 0 and SurfaceFluid(*sphere).harmonic_fields.shape[1] == 0
