@@ -291,6 +291,16 @@ class SurfaceFluid:
     rk_order : 2, 3 or 4 (default) — backtracking integrator (RK4: a rotating core needs it).
     max_rotation : sub-steps are chosen so that ``h_sub · max|∇u| ≤ max_rotation``
         and ``h_sub · max|u| ≤ 3 × mean edge length``.
+    time_order : 1 (default, Fig. 6 as printed): points are backtracked (and dye
+        advected) through the field frozen at the step's start — first order in
+        time for a moving flow (a vortex carried by a stream lags and turns by
+        O(h): 7.5 % of its displacement at h = 0.2 s on a 48² torus); 2: through
+        the field extrapolated to the middle of the step,
+        ``u(t + h/2) ≈ u + (h/2)(u − u_prev)/h_prev`` (0.85 % there). Measured
+        trade-off: flow past a disk at Re 200 with 8 edges per diameter sheds a
+        street with 1 and settles to a steady wake with 2 (both shed at 16 edges
+        per diameter: the first-order error destabilises the under-resolved wall
+        layer). Setting the state (``set_vorticity``, …) forgets the previous field.
 
     Attributes
     ----------
@@ -306,7 +316,7 @@ class SurfaceFluid:
     """
 
     def __init__(self, vertices, faces, *, viscosity: float = 0.0, periodic=None, boundary: str = "FREE_SLIP",
-                 update: str = "corrected", rk_order: int = 4, max_rotation: float = 0.25,
+                 update: str = "corrected", rk_order: int = 4, max_rotation: float = 0.25, time_order: int = 1,
                  interpolation: str = "gradient"):
         if boundary not in ("FREE_SLIP", "NO_SLIP", "NO_SLIP_HOLES"):
             raise ValueError("boundary must be 'FREE_SLIP', 'NO_SLIP' or 'NO_SLIP_HOLES'")
@@ -327,6 +337,10 @@ class SurfaceFluid:
         if interpolation not in ("gradient", "linear"):
             raise ValueError("interpolation must be 'gradient' or 'linear'")
         self.interpolation = interpolation
+        if time_order not in (1, 2):
+            raise ValueError("time_order must be 1 or 2")
+        self.time_order = int(time_order)
+        self._history = None  # (dt, vertex velocities, gradients) of the previous step's start (time_order 2)
         self.update = update
         self.rk_order = int(rk_order)
         self.max_rotation = float(max_rotation)
@@ -592,6 +606,7 @@ class SurfaceFluid:
         if self.closed:
             Om = Om - self.star0 * (Om.sum() / self.star0.sum())
         self.vorticity = Om
+        self._history = None
         self._solve_stream()
 
     def set_stream_function(self, psi):
@@ -601,6 +616,7 @@ class SurfaceFluid:
             raise ValueError("stream function must have one value per vertex")
         self.stream_function = psi.copy()
         self.vorticity = self.laplacian @ psi
+        self._history = None
         self._update_velocity()
 
     def _solve_stream(self):
@@ -637,6 +653,7 @@ class SurfaceFluid:
         # the stored Ω of the hole's half cells is their vorticity; the solve splits it into the
         # interior dual-edge part (Lψ) and the wall part, whose sum over the loop is W_k = −Γ_k
         self.wall_circulation = -values
+        self._history = None
         self._solve_stream()
 
     # ------------------------------------------------------------ inflow / outflow (§4.5)
@@ -811,6 +828,7 @@ class SurfaceFluid:
             free[nbe:] = ~on_wall[bv]
         self._free_wall_points = free
         self._set_no_slip()
+        self._history = None
         self._solve_stream()
         return psi
 
@@ -833,6 +851,7 @@ class SurfaceFluid:
         if not np.all(np.isfinite(values)):
             raise ValueError("harmonic coefficients must be finite")
         self._harmonic_coefficients = values.copy()
+        self._history = None
         self._update_velocity()
 
     def edge_fluxes_of(self, velocity) -> np.ndarray:
@@ -1046,10 +1065,23 @@ class SurfaceFluid:
         n = max(1, int(np.ceil(abs(dt) * grad / self.max_rotation)), int(np.ceil(abs(dt) * speed / (3.0 * self.mean_edge))))
         return min(n, 64)
 
+    def _advecting_field(self, dt):
+        """``(vertex velocities, gradients)`` that carry points over the next step of ``dt`` (``time_order``)."""
+        vv, vg = self._vertex_velocity, self._vertex_gradient
+        if self.time_order == 2 and self._history is not None:
+            dt_prev, vv_prev, vg_prev = self._history
+            w = 0.5 * abs(float(dt)) / dt_prev
+            vv = vv + w * (vv - vv_prev)
+            if vg is not None and vg_prev is not None:
+                vg = vg + w * (vg - vg_prev)
+        return vv, vg
+
     def backtrack(self, points, dt):
-        """Backtrack points ``(p, 3)`` by ``dt`` through the current (frozen) field (RK, sub-steps, projection)."""
-        return backtrace(points, self.velocity_at, dt, order=self.rk_order, substeps=self._substeps(dt),
-                         project=self._project)
+        """Backtrack points ``(p, 3)`` by ``dt`` through the field of the coming step (``time_order``: extrapolated
+        to its middle, or the current one frozen; RK, sub-steps, projection)."""
+        vv, vg = self._advecting_field(dt)
+        return backtrace(points, lambda y: self.velocity_at(y, vv, vg), dt, order=self.rk_order,
+                         substeps=self._substeps(dt), project=self._project)
 
     def loop_circulations(self, points=None, velocities=None, *, field_at=None, wall=None) -> np.ndarray:
         """``(V,)`` circulation around every dual loop: trapezoid ``Σ ½(v_i + v_j)·(p_j − p_i)`` on dual edges.
@@ -1128,6 +1160,7 @@ class SurfaceFluid:
             raise ValueError("dt must be a positive number")
         p0 = self.dual_points
         p = self.backtrack(p0, dt)
+        start_field = (dt, self._vertex_velocity, self._vertex_gradient)
         wall = None
         if self.n_wall_points:
             wp = p[self._wall_start:]
@@ -1154,6 +1187,7 @@ class SurfaceFluid:
             new = self.star0 * w
         self.vorticity = new
         self._solve_stream()
+        self._history = start_field
         self.time += dt
         return self
 

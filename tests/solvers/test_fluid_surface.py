@@ -284,24 +284,35 @@ def test_flat_torus_harmonic_fields_carry_a_uniform_stream_and_a_vortex_with_it(
     assert np.abs(fl.fluxes - fl.edge_fluxes_of(uniform)).max() < 1e-12
     assert np.abs(fl.vertex_velocities - stream).max() < 1e-12
     c0 = fl.harmonic_coefficients
-    # the same vortex with and without the stream: after T it sits U T further along, same shape
+    # the same vortex with and without the stream: after T it sits U T further along, same shape. The backtracking
+    # through the field frozen at each step's start (time_order=1, Fig. 6) is first order in dt — the vortex lags and
+    # turns (measured 7.2 % of the displacement at dt = 0.2, 1.0 % at 0.025); through the field extrapolated to the
+    # middle of the step (time_order=2) 0.8 % at dt = 0.2
     centre = np.array([np.pi, np.pi])
     vortex = lambda x: 3.0 * np.exp(-((x[:, 0] - centre[0]) ** 2 + (x[:, 1] - centre[1]) ** 2) / 1.0**2)  # noqa: E731
-    still = SurfaceFluid(pos, faces, periodic=(off, per))
-    for f in (fl, still):
-        f.set_vorticity(vortex)
-    # the backtracking freezes the field over a step, so a vortex carried by a stream is first order in dt (it lags
-    # and turns: measured 7.5 % / 1.8 % / 1.0 % of the displacement at dt = 0.2 / 0.05 / 0.025 on 48²)
-    T, dt = 2.0, 0.025
-    for _ in range(int(round(T / dt))):
-        fl.step(dt)
-        still.step(dt)
-    assert np.array_equal(fl.harmonic_coefficients, c0)  # Kelvin on the non-contractible loops
-    assert abs(fl.total_circulation()) < 1e-12
-    moved = _wrapped_centroid(fl, centre + stream[:2] * T) - _wrapped_centroid(still, centre)
-    assert np.linalg.norm(moved - stream[:2] * T) < 0.02 * np.linalg.norm(stream[:2] * T), moved  # measured 1.0 %
-    peak, peak_still = fl.vorticity_density.max(), still.vorticity_density.max()
-    assert abs(peak / peak_still - 1.0) < 0.02, (peak, peak_still)
+    T = 2.0
+
+    def carried(order, dt):
+        moving = SurfaceFluid(pos, faces, periodic=(off, per), time_order=order)
+        moving.harmonic_coefficients = c0
+        still = SurfaceFluid(pos, faces, periodic=(off, per), time_order=order)
+        for f in (moving, still):
+            f.set_vorticity(vortex)
+        for _ in range(int(round(T / dt))):
+            moving.step(dt)
+            still.step(dt)
+        assert np.array_equal(moving.harmonic_coefficients, c0)  # Kelvin on the non-contractible loops
+        assert abs(moving.total_circulation()) < 1e-12
+        moved = _wrapped_centroid(moving, centre + stream[:2] * T) - _wrapped_centroid(still, centre)
+        peak = moving.vorticity_density.max() / still.vorticity_density.max()
+        return np.linalg.norm(moved - stream[:2] * T) / np.linalg.norm(stream[:2] * T), peak, moving
+
+    err1, peak1, _ = carried(1, 0.025)
+    assert err1 < 0.02 and abs(peak1 - 1.0) < 0.02, (err1, peak1)
+    err2, peak2, fl = carried(2, 0.2)
+    assert err2 < 0.015 and abs(peak2 - 1.0) < 0.02, (err2, peak2)
+    err1_coarse, _, _ = carried(1, 0.2)
+    assert err1_coarse > 4 * err2, (err1_coarse, err2)
     # a uniform force accelerates the stream: its harmonic part is the uniform velocity change, no vorticity added
     om = fl.vorticity.copy()
     accel = np.array([0.2, -0.1, 0.0])
