@@ -44,6 +44,9 @@ Topology (§4.6): for domains with tunnels (``b1 > 0``) the ``⋆2``-orthonormal
 harmonic fluxes ``H`` of :func:`solvers.dec.harmonic_flux_basis` carry the
 circulation around each tunnel: ``U = d1Φ + H c``; ``c`` is the projection of
 the initial velocity and changes only by the forces' projection ``h Hᵀ⋆2F``.
+Both curl-free parts (``H c`` and the inflow field) carry the backtracking but are left out
+of the backtracked loops' circulation, which is taken of ``d1Φ`` alone: their exact
+circulation round every dual loop is zero, their interpolant's is not.
 Obstacles (voids, ``b2 > 0``) add one aggregated gauge row per obstacle surface (the
 sum of its vertices' rows: the potential may take any constant there), which keeps
 ``L`` definite without over-constraining ``Φ``.
@@ -781,15 +784,23 @@ class VolumeFluid:
         vel = self.velocity_state() if velocity is None else velocity
         q = len(self.cx.tets)
         pos, tb, lb = self.backtrack(self.dual_points, np.arange(q), h, vel, self._dual_lam)
-        g = self.dual_edge_circulations(pos, vel.at(tb, lb))
+        # the loops' circulation is taken of the vortical part d1Φ alone when a harmonic part (tunnels, §4.6) or an
+        # inflow field (§4.5) is present: those are curl free, so their exact circulation round every (contractible)
+        # dual loop is zero, and only the backtracking needs them; their interpolant's would seed vorticity
+        loop_U = self.U
+        loop_vel = vel
+        if self.inflow is not None or (self.H.shape[1] and self.harmonic_coefficients.any()):
+            loop_U = self._vortical
+            loop_vel = self.velocity_state(loop_U)
+        g = self.dual_edge_circulations(pos, loop_vel.at(tb, lb))
         defect = None
         theta = 1.0
         if self.circulation == "consistent":
             if self.exact_dual_vectors:
-                g0 = self.dual_edge_circulations(self.dual_points, vel.tet_vectors)
+                g0 = self.dual_edge_circulations(self.dual_points, loop_vel.tet_vectors)
             else:  # precomputed: vertex velocities → trapezoid circulations of the unmoved dual edges
-                g0 = self._rest_circulation @ vel.vertex.ravel()
-            defect = (self.star2 * self.U)[self.interior_faces] - g0
+                g0 = self._rest_circulation @ loop_vel.vertex.ravel()
+            defect = (self.star2 * loop_U)[self.interior_faces] - g0
             theta = self.fig6_blend
             g = g + (1.0 - theta) * defect
         self.advection_blend, self.advection_scale = theta, 1.0

@@ -351,3 +351,26 @@ def test_loop_fluxes_equal_d1_of_the_poisson_solution_on_every_topology(sphere_f
     assert _rel(fl.L @ fl.Phi - fl.Omega[ei], fl.Omega[ei]) < 1e-10
     assert _rel(fl.d1[:, ei] @ fl.Phi - fl.U, fl.U) < 1e-10
     assert np.abs(fl.divergence()).max() < 1e-14 * np.abs(fl.U).max()
+
+
+def test_inviscid_stream_past_a_sphere_stays_irrotational():
+    """§4.5 in 3D (the set-up of Fig. 7 with a ball): a stream through a box past a spherical obstacle, started
+    with zero vorticity, stays the precomputed potential flow — the dual loops' circulation is taken of the
+    vortical part alone (the inflow field is curl free)."""
+    trimesh = pytest.importorskip("trimesh")
+    box = trimesh.creation.box(extents=(2.0, 1.0, 1.0))
+    box.apply_translation((1.0, 0.0, 0.0))
+    Vo, Fo = icosphere(2, 0.2)
+    mesh = tetrahedralize(np.asarray(box.vertices), np.asarray(box.faces), 3000, obstacles=[(Vo + [0.7, 0, 0], Fo)])
+    fl = VolumeFluid(mesh)
+    b = fl.boundary_face_fluxes(lambda p: np.tile([1.0, 0.0, 0.0], (len(p), 1)))
+    X = fl.cx.vertices
+    centre = X[fl.cx.triangles[fl.cx.boundary_simplices(2)]].mean(axis=1)
+    b[(centre[:, 0] > 0.02) & (centre[:, 0] < 1.98)] = 0.0  # walls and the ball: no transfer; the two ends open
+    b[b > 0] *= -b[b < 0].sum() / b[b > 0].sum()
+    fl.set_boundary_flux(b)
+    U0 = fl.U.copy()
+    for _ in range(6):
+        fl.step(1 / 24)
+    assert np.abs(fl.Omega[fl.interior_edges]).max() < 1e-12 * np.abs(fl.star2 * U0).max()
+    assert np.abs(fl.U - U0).max() < 1e-10 * np.abs(U0).max()
