@@ -645,3 +645,33 @@ class OBJECT_OT_ddg_willmore_clear(bpy.types.Operator):
 
 
 CLASSES = (OBJECT_OT_ddg_willmore_fair, OBJECT_OT_ddg_willmore_clear)
+
+
+@bpy.app.handlers.persistent
+def _drop_keys_undone_in_edit_mode(*_args):
+    """Edit-Mode undo restores the edit mesh with the shape layers it had, but keeps key blocks added since:
+    a ``ddg_willmore`` key written by a fairing that was undone would stay at value 1 and show the faired shape
+    again on leaving Edit Mode. Remove the add-on's Willmore key blocks that the restored edit mesh has no
+    layer for (when it has none at all, Blender drops every key itself). Redo then brings the key back from its
+    layer at value 0 (Blender re-creates a key block for it on leaving Edit Mode)."""
+    for obj in bpy.data.objects:
+        if obj.type != "MESH" or obj.mode != "EDIT" or obj.data.shape_keys is None:
+            continue
+        if not obj.data.is_editmode:
+            continue
+        layers = set(bmesh.from_edit_mesh(obj.data).verts.layers.shape.keys())
+        if not layers:
+            continue
+        for kb in list(obj.data.shape_keys.key_blocks):
+            if (kb.name == KEY_NAME or kb.name.startswith(SEQUENCE_PREFIX)) and kb.name not in layers:
+                obj.shape_key_remove(kb)
+
+
+def register():
+    if _drop_keys_undone_in_edit_mode not in bpy.app.handlers.undo_post:
+        bpy.app.handlers.undo_post.append(_drop_keys_undone_in_edit_mode)
+
+
+def unregister():
+    if _drop_keys_undone_in_edit_mode in bpy.app.handlers.undo_post:
+        bpy.app.handlers.undo_post.remove(_drop_keys_undone_in_edit_mode)

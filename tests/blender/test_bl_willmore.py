@@ -361,6 +361,48 @@ def test_undo_in_edit_mode_restores_the_keys(scene):
     assert _keys(obj) == [] and np.array_equal(positions(obj), rest.astype(np.float32).astype(float))
 
 
+def test_undo_in_edit_mode_with_a_key_of_the_users(scene):
+    """With a shape key of the user's own, Edit-Mode undo of a fairing leaves exactly the user's keys and shape;
+    redo brings the faired key back (at value 0: Blender re-creates it from the edit mesh's layer)."""
+    obj, rest = _noisy_icosphere(scene)
+    obj.shape_key_add(name="Basis", from_mix=False)
+    lift = obj.shape_key_add(name="Lift", from_mix=False)
+    lift.data.foreach_set("co", (_key_co(obj, "Basis") + [0.0, 0.0, 0.25]).astype(np.float32).ravel())
+    lift.value = 0.5
+    name = obj.name
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    window = bpy.context.window_manager.windows[0]
+    with bpy.context.temp_override(window=window):
+        bpy.ops.ed.undo_push(message="before fairing")
+        assert bpy.ops.object.ddg_willmore_fair(steps=5) == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="Willmore Fairing")
+        assert _keys(bpy.data.objects[name]) == ["Basis", "Lift", "ddg_willmore"]
+        bpy.ops.ed.undo()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    obj = bpy.data.objects[name]
+    assert _keys(obj) == ["Basis", "Lift"] and obj.data.shape_keys.key_blocks["Lift"].value == 0.5
+    assert np.array_equal(_key_co(obj, "Basis"), rest.astype(np.float32).astype(float))
+    # what the viewport shows: the Basis plus half the lift, not the faired shape
+    dg = bpy.context.evaluated_depsgraph_get()
+    shown = np.array([v.co for v in obj.evaluated_get(dg).data.vertices], float)
+    assert np.allclose(shown, rest + [0.0, 0.0, 0.125], atol=1e-6)
+    # undo then redo, both in Edit Mode
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    with bpy.context.temp_override(window=window):
+        bpy.ops.ed.undo_push(message="before fairing")
+        assert bpy.ops.object.ddg_willmore_fair(steps=5) == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="Willmore Fairing")
+        bpy.ops.ed.undo()
+        assert _keys(bpy.data.objects[name]) == ["Basis", "Lift"]
+        bpy.ops.ed.redo()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    obj = bpy.data.objects[name]
+    assert _keys(obj) == ["Basis", "Lift", "ddg_willmore"]
+    assert np.abs(_key_co(obj, "ddg_willmore") - rest).max() > 1e-3  # the faired shape is back
+
+
 def _filled_icosphere_hole(scene, poke=True, cuts=0, beautify=False, lift_key=False):
     """Blender's 2,562-vertex icosphere, its 30° cap deleted and filled as a user would: Face › Fill
     (one n-gon), Poke Faces (a one-vertex fan), optionally Subdivide and Beautify. The new patch is
@@ -567,10 +609,10 @@ def test_undo_in_edit_mode_restores_the_retriangulated_patch(scene, remesh, lift
     if not lift_key:
         assert _keys(obj) == [] and np.array_equal(positions(obj), co.astype(np.float32).astype(float))
         return
-    # the mesh, the Basis and the user's key come back exactly; Blender's Edit-Mode undo does not
-    # delete a shape-key block added while other keys exist (the same without retriangulation), so
-    # the ddg_willmore block is left behind (re-run or Clear Willmore Fairing replaces/removes it)
-    assert _keys(obj)[:2] == ["Basis", "Lift"]
+    # the mesh, the Basis and the user's key come back exactly; Blender's Edit-Mode undo keeps a key block
+    # added while other keys exist (it has no layer in the restored edit mesh), so the add-on's undo handler
+    # removes the ddg_willmore block — without it the faired shape showed again at value 1
+    assert _keys(obj) == ["Basis", "Lift"]
     assert np.array_equal(_key_co(obj, "Basis"), co.astype(np.float32).astype(float))
     assert np.allclose(_key_co(obj, "Lift") - co, [0.0, 0.0, 0.25], atol=1e-6)
 
