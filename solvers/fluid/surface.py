@@ -859,34 +859,29 @@ class SurfaceFluid:
         rule, exact for a uniform field; in the sign of ``d0 ψ``: across the sorted edge ``a → b`` from its right to its
         left), averaged over the edge's faces. On a flat torus the midpoint and edge vector are unwrapped."""
         cx = self.complex
-        corners = self.corners  # (F, 3, 3) sorted corners, unwrapped on tori
-        faces = self.sorted_faces
-        of = cx.faces
-        if self.mode in ("periodic", "planar"):
+        of = cx.faces  # oriented faces; corner positions in the same order (unwrapped on tori)
+        if self.mode == "periodic":
+            corners = cx.corner_positions
             normal = np.tile([0.0, 0.0, 1.0], (len(of), 1))
         else:
-            x = self.positions
-            normal = np.cross(x[of[:, 1]] - x[of[:, 0]], x[of[:, 2]] - x[of[:, 0]])
+            corners = self.positions[of]
+            normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
             normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         total = np.zeros(cx.n_edges)
         count = np.zeros(cx.n_edges)
-        for i, j in ((0, 1), (0, 2), (1, 2)):
+        for k in range(3):  # the edge opposite oriented corner k runs from corner k+1 to corner k+2
+            i, j = (k + 1) % 3, (k + 2) % 3
             vec = corners[:, j] - corners[:, i]
+            vec = np.where((of[:, i] < of[:, j])[:, None], vec, -vec)  # along the sorted edge a → b
             mid = 0.5 * (corners[:, j] + corners[:, i])
             if self.mode == "periodic":
                 mid = mid.copy()
                 mid[:, :2] = np.mod(mid[:, :2], self.period)
             u = np.asarray(velocity(mid), dtype=float).reshape(-1, 3)
             flux = np.einsum("ij,ij->i", u, np.cross(vec, normal))
-            e = self._edge_lookup(faces[:, [i, j]])
-            np.add.at(total, e, flux)
-            np.add.at(count, e, 1.0)
+            np.add.at(total, cx.face_edge[:, k], flux)
+            np.add.at(count, cx.face_edge[:, k], 1.0)
         return total / np.maximum(count, 1.0)
-
-    def _edge_lookup(self, pairs):
-        from ..dec.complex import _lookup_rows
-
-        return _lookup_rows(np.sort(pairs, axis=1), self.complex.edges, self.complex.n_vertices)
 
     def harmonic_coefficients_of(self, velocity) -> np.ndarray:
         """``(2g,)`` the harmonic part ``Hᵀ⋆1 U`` of a velocity function's edge fluxes (:meth:`edge_fluxes_of`): set
@@ -901,10 +896,11 @@ class SurfaceFluid:
             self.fluxes = self.fluxes + self.harmonic_fields @ self._harmonic_coefficients
         self._vertex_velocity = (self.velocity_matrix @ self.fluxes).reshape(-1, 3)
         self._vertex_gradient = (self.gradient_matrix @ self.fluxes).reshape(-1, 3, 3) if self.interpolation == "gradient" else None
-        # the loops' circulation is taken of the field without the harmonic inflow part (§4.5: the algorithm runs
-        # with zero boundary fluxes; only the backtracking sees the whole velocity). That part is curl free, so its
-        # exact circulation round every closed dual loop is zero; its interpolant's is not (O(h) near an obstacle),
-        # and counting it would seed vorticity into an irrotational flow past a disk (Fig. 7, ν = 0).
+        # the loops' circulation is taken of the field without the harmonic parts — the inflow field (§4.5: the
+        # algorithm runs with zero boundary fluxes; only the backtracking sees the whole velocity) and a torus's H c
+        # (§4.6). Both are curl free, so their exact circulation round every contractible dual loop is zero; their
+        # interpolant's is not (O(h) near an obstacle), and counting it would seed vorticity into an irrotational
+        # flow past a disk (Fig. 7, ν = 0).
         if self.inflow_stream_function.any() or self._harmonic_coefficients.any():
             rot = self.d0 @ (self.stream_function - self.inflow_stream_function)
             self._loop_velocity = (self.velocity_matrix @ rot).reshape(-1, 3)
@@ -913,9 +909,9 @@ class SurfaceFluid:
             self._loop_velocity, self._loop_gradient = self._vertex_velocity, self._vertex_gradient
 
     def loop_field_at(self, points) -> np.ndarray:
-        """``(p, 3)`` the velocity at points without the harmonic inflow/outflow part (:meth:`set_boundary_flux`):
-        the field whose circulation round the backtracked dual loops is the new vorticity (= :meth:`velocity_at`
-        when there is no inflow)."""
+        """``(p, 3)`` the velocity at points without the harmonic parts (the inflow field of :meth:`set_boundary_flux`,
+        a torus's :attr:`harmonic_coefficients`): the field whose circulation round the backtracked dual loops is the
+        new vorticity (= :meth:`velocity_at` when there are none)."""
         return self.velocity_at(points, self._loop_velocity, self._loop_gradient)
 
     def poisson_residual(self) -> float:
