@@ -324,3 +324,24 @@ def test_flat_torus_harmonic_fields_carry_a_uniform_stream_and_a_vortex_with_it(
         fl.harmonic_coefficients = [1.0]
     # genus 0 and open surfaces have none
     assert SurfaceFluid(*disc).harmonic_fields.shape[1] == 0 and SurfaceFluid(*sphere).harmonic_fields.shape[1] == 0
+
+
+def test_embedded_torus_carries_a_steady_stream_round_its_hole():
+    """A curved genus-1 surface (a torus in 3D, one-diagonal grid): two harmonic fields; the flow round the big
+    circle (the tangential part of ẑ × x / |x_xy|², curl free on the surface) is one of them, and kept exactly —
+    no vorticity appears, the velocity does not change."""
+    from mesh_factory import torus
+
+    v, f, _ = torus(2.0, 0.7, 48, 16)
+    fl = SurfaceFluid(v, f)
+    assert fl.mode == "surface" and fl.harmonic_fields.shape[1] == 2
+    swirl = lambda p: np.stack([-p[:, 1], p[:, 0], 0 * p[:, 0]], 1) / (p[:, :1] ** 2 + p[:, 1:2] ** 2)  # noqa: E731
+    fl.harmonic_coefficients = fl.harmonic_coefficients_of(swirl)
+    # the swirl's edge fluxes are harmonic up to discretisation: their projection keeps all but 0.15 % (⋆1 norm)
+    flux = fl.edge_fluxes_of(swirl)
+    assert np.sqrt((fl.star1 * (fl.fluxes - flux) ** 2).sum() / (fl.star1 * flux**2).sum()) < 0.005
+    u0 = fl.vertex_velocities.copy()
+    assert np.abs(np.einsum("ij,ij->i", u0, swirl(v))).min() > 0  # it flows round the hole everywhere
+    for _ in range(5):
+        fl.step(0.1)
+    assert np.abs(fl.vorticity).max() < 1e-12 and np.abs(fl.vertex_velocities - u0).max() < 1e-12
