@@ -1194,8 +1194,9 @@ class SurfaceFluid:
         interpolated linearly at the foot point (first-order diffusive).
         ``"maccormack"``: that result ``φ̂`` is traced forward again
         (``φ̃``) and half the round-trip error is removed,
-        ``φ̂ + ½(φ − φ̃)`` (second order), then clamped to the range of ``φ``
-        on the foot point's triangle — no new extrema, far less smearing
+        ``φ̂ + ½(φ − φ̃)`` (second order), the correction limited (one factor per
+        vertex for all components) to the range of ``φ`` on the foot point's
+        triangle — no new extrema, no new colours, far less smearing
         (measured in ``tests/solvers/test_fluid_inflow.py``). Returns the new
         field (same shape).
         """
@@ -1214,7 +1215,17 @@ class SurfaceFluid:
         s2, b2, _, _ = self.locator.locate(ahead)
         tilde = interpolate_vertex_field(hat, self.sorted_faces, s2, b2)
         corners = field[self.sorted_faces[s]]  # (V, 3[, c]) values on the foot triangle
-        return np.clip(hat + 0.5 * (field - tilde), corners.min(axis=1), corners.max(axis=1))
+        lo, hi = corners.min(axis=1), corners.max(axis=1)
+        corr = 0.5 * (field - tilde)
+        # limit the correction by one factor per vertex, the largest s ≤ 1 that keeps every component within the
+        # foot triangle's range: for one component this is the clamp; for colours it keeps the result on the line
+        # through the first-order value (a per-channel clamp mixed channels of different dyes: cream and orange
+        # made a yellow streak along the wake's dividing streamline)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(corr > 0, (hi - hat) / corr, np.where(corr < 0, (lo - hat) / corr, np.inf))
+        scale = np.clip(room.min(axis=1) if room.ndim > 1 else room, 0.0, 1.0)
+        scale = scale[:, None] if corr.ndim > 1 else scale
+        return np.clip(hat + scale * corr, lo, hi)
 
 
 class SurfaceFlowSimulation:

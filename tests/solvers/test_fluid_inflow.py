@@ -253,5 +253,16 @@ def test_maccormack_dye_is_sharper_and_bounded():
         assert d.min() >= -1e-12 and d.max() <= 1.0 + 1e-12
         err[scheme] = np.abs(d - stripes(n / 24)).mean()
     assert err["maccormack"] < 0.75 * err["linear"], err
+    # colours: three dyes in bands (cream, blue, orange, as in the Kármán scene) stay in the plane the three span —
+    # the limiter scales all channels' correction by one factor, along the correction's own direction; a
+    # per-channel clamp mixed channels of different dyes (a yellow streak along the Kármán wake's centre line)
+    dyes = np.array([[0.95, 0.93, 0.86], [0.02, 0.12, 0.55], [0.90, 0.28, 0.02]])
+    normal = np.cross(dyes[1] - dyes[0], dyes[2] - dyes[0])
+    normal /= np.linalg.norm(normal)
+    rgb = dyes[(np.floor((x[:, 0] + 1) * 5) % 3).astype(int)]
+    for _ in range(12):
+        rgb = fl.advect(rgb, 1 / 24, scheme="maccormack")
+        assert np.abs((rgb - dyes[0]) @ normal).max() < 1e-12
+        assert rgb.min() >= 0.02 - 1e-12 and rgb.max() <= 0.95 + 1e-12
     with pytest.raises(ValueError, match="scheme"):
         fl.advect(d, 0.1, scheme="cubic")
