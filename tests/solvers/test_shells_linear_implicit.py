@@ -151,10 +151,11 @@ def _slope(angle, mu):
     return ShellColliders(*inclined_plane(angle), thickness=0.0, friction=mu)
 
 
-@pytest.mark.parametrize("mu,slides", [(0.0, True), (0.8, False)])
+@pytest.mark.parametrize("mu,slides", [(0.0, True), (0.2, True), (0.8, False)])
 def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
     """Frictionless: it slides as backward Euler under g sin α (travel g sin α h² k(k + 1)/2 after k steps);
-    μ = 0.8 > tan 20°: it stays."""
+    μ = 0.2 < tan 20°: it slides under kinetic friction, g (sin α − μ cos α) (the constraint impulse's
+    Coulomb bound on each vertex's tangential velocity change); μ = 0.8 > tan 20°: it stays."""
     angle = np.radians(20.0)
     v, f = sheet(4, 0.3, centre=True)
     c, s = np.cos(angle), np.sin(angle)
@@ -168,7 +169,9 @@ def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
     travel = float((sim.x - x0).mean(axis=0) @ -np.array([c, 0.0, s]))
     if slides:
         k, h = 48, 1 / 48
-        assert travel == pytest.approx(9.81 * np.sin(angle) * h * h * k * (k + 1) / 2, rel=0.02)
+        accel = 9.81 * (np.sin(angle) - mu * np.cos(angle))
+        # μ = 0: backward Euler; μ = 0.2: exact for the rigidly sliding sheet (measured 1e-13)
+        assert travel == pytest.approx(accel * h * h * k * (k + 1) / 2, rel=0.02 if mu == 0 else 1e-6), travel
     else:
         assert abs(travel) < 1e-4
     assert ((sim.x - x0) @ normal).min() > -1e-6  # it stays on the slope
