@@ -148,6 +148,17 @@ def cell_centres(dims):
 # Mantaflow (child process)
 
 
+def _smoke_inflow(obj, temperature):
+    """A Fluid modifier of type FLOW on ``obj``: smoke, inflow behaviour; returns its flow settings."""
+    md = obj.modifiers.new("Fluid", "FLUID")
+    md.fluid_type = "FLOW"
+    fs = md.flow_settings
+    fs.flow_type = "SMOKE"
+    fs.flow_behavior = "INFLOW"
+    fs.temperature = temperature
+    return fs
+
+
 def manta_child(scene, frames, resolution, cache):
     """Bake one Mantaflow scene; print ``MANTA {json}`` and leave without Mantaflow's teardown."""
     sys.path.insert(0, str(MANTA_FIX.parent))
@@ -180,12 +191,7 @@ def manta_child(scene, frames, resolution, cache):
         ds.vorticity = 0.0
         for z, vz in PUFFS[scene]:
             bpy.ops.mesh.primitive_cylinder_add(radius=0.15, depth=0.06, location=(0.0, 0.0, z))
-            fs = bpy.context.object.modifiers.new("Fluid", "FLUID")
-            fs.fluid_type = "FLOW"
-            fs = fs.flow_settings
-            fs.flow_type = "SMOKE"
-            fs.flow_behavior = "INFLOW"
-            fs.temperature = 0.0
+            fs = _smoke_inflow(bpy.context.object, temperature=0.0)
             fs.use_initial_velocity = True
             fs.velocity_coord = (0.0, 0.0, vz)
             fs.use_inflow = True
@@ -194,12 +200,7 @@ def manta_child(scene, frames, resolution, cache):
             fs.keyframe_insert("use_inflow", frame=PUFF_FRAMES + 1)
     else:
         bpy.ops.mesh.primitive_ico_sphere_add(radius=0.1, subdivisions=2, location=(0.0, 0.0, 0.2))
-        mf = bpy.context.object.modifiers.new("Fluid", "FLUID")
-        mf.fluid_type = "FLOW"
-        fs = mf.flow_settings
-        fs.flow_type = "SMOKE"
-        fs.flow_behavior = "INFLOW"
-        fs.temperature = 1.0
+        _smoke_inflow(bpy.context.object, temperature=1.0)
     with bpy.context.temp_override(active_object=dom, object=dom, selected_objects=[dom], scene=sc):
         t0 = time.perf_counter()
         bpy.ops.fluid.bake_all()
