@@ -19,10 +19,12 @@ Two responses:
 The projection is vectorised over vertex–triangle candidate pairs:
 
 * candidates from a ``scipy.spatial.cKDTree`` over triangle centroids (colliders: built once, or once
-  per step for animated ones; self-collision: once per step), queried with the ``k`` nearest
-  centroids within the largest triangle reach — so collider triangles much larger than the rest are
-  subdivided once at construction (:func:`subdivide_large_triangles`, a linear map that animated
-  colliders reuse) to keep the nearest-centroid query exact;
+  per step for animated ones; self-collision: once per step): every triangle whose centroid lies within
+  the largest triangle reach plus the contact distance (:func:`candidate_pairs`, complete, so the
+  nearest triangle is always among them); collider triangles much larger than the typical one — by
+  edge length or by area, so the long thin side triangles of a Blender cylinder count — are subdivided
+  once at construction (:func:`subdivide_large_triangles`, a linear map that animated colliders reuse)
+  to keep that reach, and with it the candidate count, small;
 * :func:`closest_points_barycentric` — point–triangle closest points with barycentric weights
   (Voronoi regions, Ericson, *Real-Time Collision Detection* §5.1.5), all pairs at once;
 * a vertex closer than ``clearance = sheet thickness + collider thickness`` to a collider, on the side
@@ -49,6 +51,7 @@ __all__ = [
     "ContactPotential",
     "build_contact_potential",
     "subdivide_large_triangles",
+    "candidate_pairs",
     "ShellColliders",
     "apply_contact_response",
     "ground_contacts",
@@ -103,38 +106,102 @@ def closest_points_barycentric(p, a, b, c):
     return q, weights
 
 
-def subdivide_large_triangles(vertices, faces, max_edge: float, max_levels: int = 12):
-    """Split triangles (4-to-1 at edge midpoints, repeatedly) until no edge is longer than ``max_edge``.
+def subdivide_large_triangles(vertices, faces, max_edge: float, max_levels: int = 32):
+    """Split triangles until no edge is longer than ``max_edge`` (the surface stays the same).
+
+    A needle (two long sides and a short one, like the 0.8 m × 1.6 mm side triangles of a Blender
+    cylinder) is cut across its length into a strip of ``2k − 1`` pieces, its long sides in ``k`` equal
+    parts; a cap (one side much longer than the others) is halved across its longest side; any other big
+    triangle is split 4-to-1 at its edge midpoints; repeatedly.
 
     Returns ``(map (V', V) csr, faces' (T', 3), parent (T',))``: the new vertices are ``map @ vertices``
     (so an animated collider maps its frames with the same matrix), ``parent`` the original triangle
-    of every new one. Midpoints are not shared between neighbours (the surface is the same).
+    of every new one. New vertices are not shared between neighbours (T-junctions; same surface).
     """
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
-    n0 = len(v)
-    W = sp.identity(n0, format="csr")
+    W = sp.identity(len(v), format="csr")
     parent = np.arange(len(f))
     for _ in range(max_levels):
         p = W @ v
         e = np.stack([p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 1]], p[f[:, 0]] - p[f[:, 2]]], axis=1)
-        big = np.linalg.norm(e, axis=2).max(axis=1) > max_edge
+        length = np.linalg.norm(e, axis=2)  # side j runs from corner j to corner j + 1
+        srt = np.sort(length, axis=1)
+        big = srt[:, 2] > max_edge
         if not big.any():
             break
-        fb = f[big]
-        k = len(fb)
+        needle = big & (srt[:, 0] < 0.5 * srt[:, 1])
+        cap = big & ~needle & (srt[:, 2] > 1.5 * srt[:, 1])
+        quad = big & ~needle & ~cap
+        rows_w, cols_w, vals_w = [], [], []  # new vertices as combinations of the current ones
+        new_faces, new_parents = [], []
         base = W.shape[0]
-        m01, m12, m20 = base + np.arange(k), base + k + np.arange(k), base + 2 * k + np.arange(k)
-        pairs = np.concatenate([fb[:, [0, 1]], fb[:, [1, 2]], fb[:, [2, 0]]])  # (3k, 2)
-        rows = np.repeat(np.arange(3 * k), 2)
-        half = sp.csr_matrix((np.full(6 * k, 0.5), (rows, pairs.ravel())), shape=(3 * k, W.shape[0]))
-        W = sp.vstack([W, half @ W], format="csr")
-        new = np.concatenate([
-            np.stack([fb[:, 0], m01, m20], 1), np.stack([m01, fb[:, 1], m12], 1),
-            np.stack([m20, m12, fb[:, 2]], 1), np.stack([m01, m12, m20], 1)])
-        f = np.concatenate([f[~big], new])
-        parent = np.concatenate([parent[~big], np.tile(parent[big], 4)])
+
+        def add_points(a, b, t):
+            nonlocal base
+            ids = base + np.arange(len(a))
+            rows_w.append(np.repeat(ids - W.shape[0], 2))
+            cols_w.append(np.stack([a, b], 1).ravel())
+            vals_w.append(np.stack([1.0 - t, t], 1).ravel())
+            base += len(a)
+            return ids
+
+        fq = f[quad]
+        if len(fq):
+            m01 = add_points(fq[:, 0], fq[:, 1], np.full(len(fq), 0.5))
+            m12 = add_points(fq[:, 1], fq[:, 2], np.full(len(fq), 0.5))
+            m20 = add_points(fq[:, 2], fq[:, 0], np.full(len(fq), 0.5))
+            new_faces += [np.stack([fq[:, 0], m01, m20], 1), np.stack([m01, fq[:, 1], m12], 1),
+                          np.stack([m20, m12, fq[:, 2]], 1), np.stack([m01, m12, m20], 1)]
+            new_parents.append(np.tile(parent[quad], 4))
+        fc = f[cap]
+        if len(fc):
+            j = length[cap].argmax(axis=1)
+            r = np.arange(len(fc))
+            c0, c1, c2 = fc[r, j], fc[r, (j + 1) % 3], fc[r, (j + 2) % 3]
+            mid = add_points(c0, c1, np.full(len(fc), 0.5))
+            new_faces += [np.stack([c0, mid, c2], 1), np.stack([mid, c1, c2], 1)]
+            new_parents.append(np.tile(parent[cap], 2))
+        fn = f[needle]
+        if len(fn):
+            j = length[needle].argmin(axis=1)  # the short side j: the apex is corner j + 2
+            r = np.arange(len(fn))
+            apex, b, c = fn[r, (j + 2) % 3], fn[r, j], fn[r, (j + 1) % 3]  # (apex, b, c) keeps the winding
+            parts = np.ceil(srt[needle, 2] / max_edge).astype(np.int64)
+            for k in np.unique(parts):  # a few distinct counts
+                sel = parts == k
+                a_, b_, c_ = apex[sel], b[sel], c[sel]
+                cnt = len(a_)
+                P = [a_] + [add_points(a_, b_, np.full(cnt, i / k)) for i in range(1, k)] + [b_]
+                Q = [a_] + [add_points(a_, c_, np.full(cnt, i / k)) for i in range(1, k)] + [c_]
+                tris = [np.stack([a_, P[1], Q[1]], 1)]
+                for i in range(1, k):
+                    tris += [np.stack([P[i], P[i + 1], Q[i + 1]], 1), np.stack([P[i], Q[i + 1], Q[i]], 1)]
+                new_faces += tris
+                new_parents.append(np.tile(parent[needle][sel], 2 * k - 1))
+        if rows_w:
+            rows = np.concatenate(rows_w)
+            add = sp.csr_matrix((np.concatenate(vals_w), (rows, np.concatenate(cols_w))),
+                                shape=(base - W.shape[0], W.shape[0]))
+            W = sp.vstack([W, add @ W], format="csr")
+        f = np.concatenate([f[~big]] + new_faces)
+        parent = np.concatenate([parent[~big]] + new_parents)
     return W, f, parent
+
+
+def candidate_pairs(tree: cKDTree, points, bound: float):
+    """Every (point, triangle) pair whose centroid (the points of ``tree``) is within ``bound`` of the point.
+
+    ``points`` ``(P, 3)``; returns ``(point index (K,), triangle index (K,))`` sorted by point. With ``bound``
+    = the largest centroid-to-corner distance + the contact distance, every triangle that comes within the
+    contact distance of a point is in it (a nearest-``k`` query is not: the centroids of long triangles
+    lie far from the part of them that is near).
+    """
+    if len(points) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    m = cKDTree(points).sparse_distance_matrix(tree, bound, output_type="ndarray")
+    order = np.argsort(m["i"], kind="stable")
+    return m["i"][order].astype(np.int64), m["j"][order].astype(np.int64)
 
 
 class ShellColliders:
@@ -183,10 +250,12 @@ class ShellColliders:
         edges = np.linalg.norm(np.stack([v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 1]],
                                          v[f[:, 0]] - v[f[:, 2]]], 1), axis=2).max(axis=1)
         self.n_input_vertices = len(v)
-        self.map, self.faces, parent = subdivide_large_triangles(v, f, 3.0 * float(np.median(edges)))
+        # the typical triangle: its median longest edge, or (if most triangles are long and thin, like a
+        # cylinder's sides) the edge of an equilateral triangle of the mean area
+        typical = min(float(np.median(edges)), float(np.sqrt(4.0 / np.sqrt(3.0) * 0.5 * area2[keep].mean())))
+        self.map, self.faces, parent = subdivide_large_triangles(v, f, 3.0 * typical)
         self.thickness = th[parent]
         self.friction = mu[parent]
-        self.k_nearest = int(min(12, len(self.faces)))
         self._prev = None
         self.set_vertices(v)
         self._prev = self._state()
@@ -231,12 +300,7 @@ class ShellColliders:
         empty = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros(0))
         if len(idx) == 0:
             return empty
-        k = self.k_nearest
-        dist, tri = self.tree.query(x[idx], k=k, distance_upper_bound=bound)
-        dist, tri = dist.reshape(len(idx), k), tri.reshape(len(idx), k)
-        ok = np.isfinite(dist)
-        vi = np.broadcast_to(np.arange(len(idx))[:, None], ok.shape)[ok]
-        ti = tri[ok]
+        vi, ti = candidate_pairs(self.tree, x[idx], bound)
         if len(ti) == 0:
             return empty
         p = x[idx[vi]]
@@ -711,8 +775,8 @@ def build_contact_potential(x_start, guess, movable, masses, h, c_x, *, ground_h
     """The :class:`ContactPotential` of one step from ``x_start`` (positions at its start) and ``guess``
     (the Newton start), or ``None`` when no vertex can come near a collider or the ground in this step.
 
-    Candidates: vertices within ``d̂ + travel`` of the ground, and for colliders the ``k`` nearest triangle
-    centroids (cKDTree of :class:`ShellColliders`) of every movable vertex within reach + ``d̂`` + travel
+    Candidates: vertices within ``d̂ + travel`` of the ground, and for colliders every triangle centroid
+    (cKDTree of :class:`ShellColliders`, :func:`candidate_pairs`) within reach + ``d̂`` + travel of a movable vertex
     (``travel = 2 max |guess − x_start| + d̂``), keeping the triangles the vertex was in front of at the
     step's start. ``band = band_fraction × clearance + band_floor`` (m). Colliders must already be at the
     step's end (``set_vertices``); their placement at the start is the one they kept.
@@ -759,12 +823,7 @@ def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sh
     idx = np.flatnonzero(near)
     if len(idx) == 0:
         return None
-    k = col.k_nearest
-    dist, tri = col.tree.query(x_start[idx], k=k, distance_upper_bound=bound)
-    dist, tri = dist.reshape(len(idx), k), tri.reshape(len(idx), k)
-    ok = np.isfinite(dist)
-    vi = np.broadcast_to(np.arange(len(idx))[:, None], ok.shape)[ok]
-    ti = tri[ok]
+    vi, ti = candidate_pairs(col.tree, x_start[idx], bound)
     if len(ti) == 0:
         return None
     pa, pb, pc, pn = col._prev

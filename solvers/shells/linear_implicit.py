@@ -99,8 +99,11 @@ class LinearlyImplicitStepper:
         self._inverse = None
 
     def _dof_order(self, A) -> np.ndarray:
-        """A fill-reducing order of the DOFs, kept for every substep (the pattern does not change): SuperLU's
-        minimum degree on the vertex graph of ``A``, each vertex's three DOFs kept together (supernodes)."""
+        """A fill-reducing order of the DOFs, kept for every substep: SuperLU's minimum degree on the vertex
+        graph of ``A`` — the unconstrained ``M + h²K``, whose pattern does not change (a constrained system
+        loses the rows of held vertices: ordered on the first one, a sheet that starts at rest on a
+        floor with friction got a diagonal pattern and a natural order, and 8× the fill later) — each
+        vertex's three DOFs kept together (supernodes)."""
         if self._order is None:
             n = A.shape[0] // 3
             coo = A.tocoo()
@@ -113,9 +116,10 @@ class LinearlyImplicitStepper:
             self._inverse = np.argsort(self._order)
         return self._order
 
-    def _factor_solve(self, A, b):
-        """Solve the SPD system ``A y = b`` (one factorisation: SuperLU, symmetric mode, the kept order)."""
-        order = self._dof_order(A)
+    def _factor_solve(self, A, b, pattern=None):
+        """Solve the SPD system ``A y = b`` (one factorisation: SuperLU, symmetric mode, the order kept from
+        ``pattern``, a matrix whose pattern holds that of every system, default ``A``)."""
+        order = self._dof_order(A if pattern is None else pattern)
         lu = spla.splu(sp.csc_matrix(A[order][:, order]), permc_spec="NATURAL", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
         return lu.solve(np.ascontiguousarray(b[order]))[self._inverse]
@@ -193,7 +197,7 @@ class LinearlyImplicitStepper:
         S = _block_diagonal(filt)
         zf = z.ravel()
         system = S @ A @ S + (sp.identity(3 * n, format="csr") - S)
-        dv = self._factor_solve(system, S @ (b - A @ zf) + zf)
+        dv = self._factor_solve(system, S @ (b - A @ zf) + zf, pattern=A)
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
         v1 = v0 + dv.reshape(n, 3)
@@ -216,7 +220,9 @@ class LinearlyImplicitStepper:
             scale = np.where(speed > slowing, 1.0 - slowing / np.maximum(speed, 1e-300), 0.0)
             sliding = ~stick
             v1[ids[sliding]] -= ((1.0 - scale[sliding])[:, None] * tangential[sliding])
-            stopped = sliding & (scale == 0.0) & (impulse > 0.0)  # friction took all of it: it sticks now
+            # friction took all of it: it sticks now (never without friction: a vertex at rest on a
+            # frictionless floor would be held in place for a substep)
+            stopped = sliding & (scale == 0.0) & (budget > 0.0)
             self._sticking = ids[still | stopped]
         x1 = x0 + h * v1
         x1[pins] = pin_now

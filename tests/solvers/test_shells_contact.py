@@ -44,6 +44,89 @@ def test_subdivision_keeps_the_surface_and_maps_animation():
     assert area.sum() == pytest.approx(8.0, rel=1e-12) and np.all(parent == 0)
     moved = v + [0, 0, 1.0]
     assert np.allclose(W @ moved, p + [0, 0, 1.0])
+    # thin triangles: a cap (one long side) and a needle (one short side), same surface, same winding
+    for thin in ([[0.0, 0, 0], [4, 0, 0], [2, 0.1, 0]], [[0.0, 0, 0], [4, 0, 0], [4, 0.05, 0]]):
+        v = np.array(thin)
+        W, f, parent = subdivide_large_triangles(v, [[0, 1, 2]], 1.0)
+        p = W @ v
+        e = np.stack([p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 1]], p[f[:, 0]] - p[f[:, 2]]], 1)
+        assert np.linalg.norm(e, axis=2).max() <= 1.0 + 1e-12 and len(f) < 16
+        signed = 0.5 * np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])[:, 2]
+        assert np.all(signed > 0) and signed.sum() == pytest.approx(0.5 * np.cross(v[1] - v[0], v[2] - v[0])[2])
+
+
+def blender_cylinder(radius=0.006, length=0.8, segments=24, z=0.0):
+    """Blender's default cylinder along y: two rings, each side quad split into two 0.8 m long slivers,
+    fan caps; outward winding."""
+    t = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    ring = np.c_[radius * np.cos(t), np.zeros(segments), radius * np.sin(t) + z]
+    v = np.vstack([ring + [0, -length / 2, 0], ring + [0, length / 2, 0], [[0, -length / 2, z], [0, length / 2, z]]])
+    i = np.arange(segments)
+    j = (i + 1) % segments
+    sides = np.concatenate([np.c_[i, j + segments, j], np.c_[i, i + segments, j + segments]])
+    caps = np.concatenate([np.c_[np.full(segments, 2 * segments), i, j],
+                           np.c_[np.full(segments, 2 * segments + 1), j + segments, i + segments]])
+    return v, np.concatenate([sides, caps])
+
+
+def test_long_thin_collider_triangles_become_short_pieces():
+    v, f = blender_cylinder()
+    col = ShellColliders(v, f)
+    p = col.points
+    e = np.stack([p[col.faces[:, 1]] - p[col.faces[:, 0]], p[col.faces[:, 2]] - p[col.faces[:, 1]],
+                  p[col.faces[:, 0]] - p[col.faces[:, 2]]], 1)
+    assert np.linalg.norm(e, axis=2).max() < 0.1  # the 0.8 m slivers are cut along their length
+    assert len(col.faces) < 1200  # a strip of pieces per sliver, not 4ⁿ splits
+    area = 0.5 * np.linalg.norm(np.cross(p[col.faces[:, 1]] - p[col.faces[:, 0]],
+                                         p[col.faces[:, 2]] - p[col.faces[:, 0]]), axis=1).sum()
+    a0 = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
+    assert area == pytest.approx(a0, rel=1e-12)
+    normals = np.cross(p[col.faces[:, 1]] - p[col.faces[:, 0]], p[col.faces[:, 2]] - p[col.faces[:, 0]])
+    centre = (p[col.faces[:, 0]] + p[col.faces[:, 1]] + p[col.faces[:, 2]]) / 3
+    assert np.all(np.einsum("ij,ij->i", normals, centre * [1, 0, 1] + [0, 1, 0] * np.sign(centre)) > 0)  # outward
+
+
+def test_contacts_on_a_long_cylinder_push_straight_out():
+    """Points just above a Blender cylinder's long side triangles, all along it: the contact normal is
+    radial (no component along the axis) and the depth is the clearance minus the gap. (With the
+    nearest-k-centroid candidates the nearest triangle was often missing: its centroid lies 0.27 m from
+    the middle, and normals tilted along the bar slid a frictionless sheet along it.)"""
+    v, f = blender_cylinder()
+    col = ShellColliders(v, f)
+    y = np.linspace(-0.35, 0.35, 71)
+    angle = np.radians(90 + 7.5)  # over the middle of a facet's top
+    apothem = 0.006 * np.cos(np.pi / 24)
+    gap = 0.0005
+    x = np.c_[np.full_like(y, (apothem + gap) * np.cos(angle)), y, np.full_like(y, (apothem + gap) * np.sin(angle))]
+    ids, target, normal, depth, vel, mu = col.contacts(x, x, np.ones(len(x), bool), 0.002, 0.01, 0.0)
+    assert len(ids) == len(x)
+    assert np.abs(normal[:, 1]).max() < 1e-9
+    assert np.allclose(normal, [np.cos(angle), 0.0, np.sin(angle)], atol=1e-9)
+    assert np.allclose(depth, 0.002 - gap, atol=1e-12)
+
+
+def test_frictionless_sheet_on_a_cylinder_is_not_pushed_along_it():
+    """A sheet dropped across a horizontal Blender cylinder (r = 3 cm), μ = 0, linearly implicit: contact
+    impulses are normal to the bar's side, so the momentum along the bar stays 0 (round-off) and the sheet
+    stays where it fell, off the bar's middle. With the nearest-12-centroid candidates: 4e-5 N·s after
+    12 frames (1 % of Σ m|v|), and a paper sheet on a thin bar slid 4 cm along it.
+
+    (Newmark's contact Newton does not converge on this drape within its iteration limit — 21 of 24
+    steps — and an unconverged step keeps a residual force, so there the momentum is only approximate.)
+    """
+    v, f = sheet(9, 0.2, z=0.006)
+    v = v - [0.1, 0.1, 0.0] + [0.0, 0.13, 0.0]  # centred over x = 0, off the bar's middle (y = 0.13)
+    cv, cf = blender_cylinder(radius=0.03, z=-0.03)
+    sim = ShellSimulation(v, f, material=SOFT, colliders=ShellColliders(cv, cf), collision_thickness=0.002,
+                          friction=0.0, air_damping=0.5, integrator="LINEARLY_IMPLICIT", frame_dt=1 / 24, substeps=2)
+    for _ in range(12):
+        sim.step()
+    assert sim.stats["contacts_in_solve"] > 100
+    assert sim.x[:, 2].min() < -0.05  # it hangs over both sides
+    p_y = float(np.sum(sim.masses * sim.v[:, 1]))
+    p_scale = float(np.sum(sim.masses * np.linalg.norm(sim.v, axis=1)))
+    assert abs(p_y) < 1e-9 * p_scale
+    assert abs(np.average(sim.x[:, 1], weights=sim.masses) - 0.13) < 1e-9
 
 
 def test_sheet_dropped_on_the_ground_rests_above_it():

@@ -147,6 +147,25 @@ def test_cloth_draped_on_a_sphere_stays_outside_and_on_top(material):
     assert x[:, 2].min() < 0.2  # the rest hangs down around it
 
 
+def test_a_sheet_at_rest_on_a_frictionless_floor_starts_sliding_at_once():
+    """μ = 0: a sheet lying still on the floor, then pushed sideways by a horizontal acceleration of 1 m/s²,
+    slides as backward Euler from the first substep on, travel h² a k(k + 1)/2 — no vertex at rest counts
+    as stuck by friction when there is none (budget μλ = 0)."""
+    v, f = sheet(5, 0.3, z=0.003)
+    sim = ShellSimulation(v, f, material=SOFT, ground_height=0.0, collision_thickness=0.003, friction=0.0,
+                          air_damping=0.0, integrator=LI, frame_dt=1 / 24, substeps=2)
+    for _ in range(4):
+        sim.step()
+    assert np.abs(sim.x - v).max() < 1e-12  # at rest on the floor
+    start = sim.x.copy()
+    sim.gravity = np.array([1.0, 0.0, -9.81])
+    for _ in range(24):
+        sim.step()
+    k, h = 48, 1 / 48
+    assert np.allclose(sim.x[:, 0] - start[:, 0], h * h * k * (k + 1) / 2, rtol=1e-9, atol=0)
+    assert np.abs(sim.x[:, 1:] - start[:, 1:]).max() < 1e-12
+
+
 def _slope(angle, mu):
     return ShellColliders(*inclined_plane(angle), thickness=0.0, friction=mu)
 
@@ -170,8 +189,36 @@ def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
     if slides:
         k, h = 48, 1 / 48
         accel = 9.81 * (np.sin(angle) - mu * np.cos(angle))
-        # μ = 0: backward Euler; μ = 0.2: exact for the rigidly sliding sheet (measured 1e-13)
-        assert travel == pytest.approx(accel * h * h * k * (k + 1) / 2, rel=0.02 if mu == 0 else 1e-6), travel
+        # exact for the rigidly sliding sheet (measured 1e-13; at μ = 0 it was 2 % short while a vertex at
+        # rest counted as stuck by friction — μλ = 0 — and was held for its first substep)
+        assert travel == pytest.approx(accel * h * h * k * (k + 1) / 2, rel=1e-6), travel
     else:
         assert abs(travel) < 1e-4
     assert ((sim.x - x0) @ normal).min() > -1e-6  # it stays on the slope
+
+
+def test_the_kept_dof_order_is_that_of_the_unconstrained_system():
+    """The fill-reducing order is computed once, on the first substep: from M + h²K, not from the
+    constrained system — for a sheet lying on a floor that holds only the in-plane blocks (the normal
+    velocity is prescribed), whose pattern lacks bending's 2-ring couplings, and once friction holds every
+    vertex, none at all. Measured on 33 × 24 paper, lifted off such a floor by a bar: 3.4M L+U non-zeros
+    (560 ms per factorisation) with the order of the in-plane pattern, 0.44M (24 ms) with this one."""
+    import scipy.sparse.linalg as spla
+
+    v, f = sheet(16, 0.3, z=0.003)
+    sim = ShellSimulation(v, f, model="DISCRETE_SHELLS", material=MATERIAL_PRESETS["PAPER"], ground_height=0.0,
+                          collision_thickness=0.003, friction=0.5, integrator=LI, frame_dt=1 / 24, substeps=2)
+    for _ in range(3):
+        sim.step()
+    assert len(sim.linear_stepper._sticking) == len(v)  # all held: the constrained system is the identity
+    rng = np.random.default_rng(1)
+    K = psd_stiffness(sim.energy, sim.x + 1e-3 * rng.standard_normal(sim.x.shape))  # a bent sheet
+    A = sp.csr_matrix(sp.diags(np.repeat(sim.masses, 3)) + sim.dt ** 2 * K)
+    fresh = type(sim.linear_stepper)(sim)._dof_order(A)
+
+    def fill(perm):
+        lu = spla.splu(sp.csc_matrix(A[perm][:, perm]), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        return lu.L.nnz + lu.U.nnz
+
+    assert fill(sim.linear_stepper._order) <= 1.05 * fill(fresh)
