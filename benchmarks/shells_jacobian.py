@@ -14,13 +14,16 @@ ratio, and the max vertex deviation at the last frame, relative to the sheet siz
 Jacobian run against (a) the exact-Jacobian run and (b) a 4×-substep constant-Jacobian run (the
 convergence criterion of the issue: ≤ 1 %).
 
-Measured (2 shared cores, load 0.3–1.1, 6 frames, 2 substeps, tol 1e-7, 14 Dec 2026): 1,600 vertices
-194 vs 507 ms/step (2.61×), 6,400 vertices 1.54 vs 3.40 s (2.21×), deviation from the 4×-substep run
-0.53 %. Earlier at load 5–8: 1,600 vertices 482 ms/step
-constant vs 1,268–1,771 ms/step exact (2.6–3.7×); 6,400 vertices 5.2 s vs 9.5 s (1.8×); deviation
-from the 4×-substep run 0.097 % of the size, from the exact-Jacobian run < 1e-6. The rubber membrane
-is ~10³ times stiffer than m/h², so every local rotation of the hinges makes the rest Jacobian stale
-and the constant path refactorises about once per step (22 times in 12 steps at 6,400).
+Measured (2 shared cores, load 0.6–1.2, 6 frames, 2 substeps, tol 1e-7, 24 Dec 2026, after an untimed
+warm-up of both solvers, with the L-BFGS correction of the kept factor and the residual-and-step stall
+test): 1,600 vertices 96–216 vs 440–744 ms/step (3.44× and 4.56× in two runs; 13 refactorisations,
+94 iterations in 12 steps), 6,400 vertices 0.83–1.34 vs 2.50–3.92 s (2.92× and 3.00×; 14
+refactorisations, 107 iterations against 52 exact ones); deviation from the 4×-substep run 0.53 % of the
+size, from the exact-Jacobian run < 5e-6. Without the warm-up the first (constant) run paid up to 0.97 s
+instead of 0.53 s per factorisation and the ratio at 6,400 read 2.2–2.6. Before the L-BFGS pairs and the
+stall test (14 Dec): 20 refactorisations and 151 iterations at 6,400 vertices, 2.21×. The rubber membrane
+is ~10³ times stiffer than m/h², so every local rotation of the hinges makes the rest Jacobian stale and
+the constant path refactorises about once per step; factorisation is 80–90 % of its time.
 
 Usage: ``.venv/bin/python benchmarks/shells_jacobian.py [--sizes 40 80] [--frames 6]``; the last line
 is one JSON object.
@@ -87,6 +90,10 @@ def main():
            "constant_refactorisations": [], "constant_newton_iterations": [], "exact_newton_iterations": [],
            "load_average": os.getloadavg()[0]}
     for n in args.sizes:
+        # untimed warm-up of both solvers: the first large factorisations of a process pay for growing the
+        # heap (measured 0.97 vs 0.53 s per factorisation at 6,400 vertices), which would bias the first run
+        run(n, 1, 1, "CONSTANT", args.tol)
+        run(n, 1, 1, "EXACT", args.tol)
         xc, tc, sc, size = run(n, args.frames, args.substeps, "CONSTANT", args.tol)
         xe, te, se, _ = run(n, args.frames, args.substeps, "EXACT", args.tol)
         xr, _, _, _ = run(n, args.frames, 4 * args.substeps, "CONSTANT", args.tol)

@@ -26,11 +26,19 @@ onto the current iterate (:func:`best_rotation`; exact because ``M`` is a scalar
 hat keeps a good Jacobian for free; the right-hand side is
 always the full nonlinear ``G``, so the converged step is the same as with the exact Jacobian (only the
 rate of convergence differs, ch. 5 §6). A factorisation costs tens of iterations, so the cheap iterations
-go on while they make progress; when the residual stops dropping (``‖G_k‖ > stall_ratio ‖G_{k−1}‖``,
-default 0.9, or half of ``max_newton`` iterations without converging), the exact Jacobian is assembled
+go on while they make progress; when neither the residual nor the step contracts any more
+(``‖G_k‖ > stall_ratio ‖G_{k−1}‖`` and ``max|Δx_k| > stall_ratio max|Δx_{k−1}|``, default 0.9 — ``‖G‖``
+alone rises now and then on the way in while the steps keep shrinking, and such a refresh two
+iterations before convergence cost 17 instead of 14 factorisations on the rubber tube of
+``benchmarks/shells_jacobian.py``), or after half of ``max_newton`` iterations without converging, the exact Jacobian is assembled
 at the current iterate and factorised (counted in ``stats['jacobian_refactorisations']``; springs
 enter with their compressive part clamped so it stays SPD); it then serves as the approximate Jacobian
-of the following steps until it stalls in turn. Stiff, fast-moving cloth (membrane stiffness ≫ m/h²)
+of the following steps until it stalls in turn. Between factorisations the iterates' secant pairs
+``(s, y) = (Δx, ΔG)`` correct the factor's direction (L-BFGS two-loop recursion with the factor's solve as
+the initial inverse Hessian, ``quasi_newton_memory`` pairs, default 8, 0 = the plain inexact Newton;
+pairs with ``sᵀy ≤ 0`` are skipped and the memory is emptied at every factorisation): the right-hand side
+is still the full ``G`` and the convergence test the same, so the converged step is unchanged, but a
+stale factor converges in fewer iterations. Stiff, fast-moving cloth (membrane stiffness ≫ m/h²)
 needs a current Jacobian every step: with ``upfront_refresh=True`` (default), after a step that
 refreshed, the next one refreshes at its start — one factorisation per step instead of a wasted
 iteration plus one, measured 1.6× faster on a tumbling rubber shell — and every 8th step tries the kept
@@ -162,7 +170,7 @@ class ImplicitSolver:
 
     def __init__(self, energy, masses, free, h, c_x, c_v, *, air_damping=0.0, bending=None, bending_damping=0.0,
                  rest_damping=None, jacobian="CONSTANT", order=None, length_scale=1.0, newton_tol=1e-8,
-                 max_newton=20, stall_ratio=0.9, rest_vertices=None, upfront_refresh=True):
+                 max_newton=20, stall_ratio=0.9, rest_vertices=None, upfront_refresh=True, quasi_newton_memory=8):
         self.energy = energy
         self.rest_vertices = None if rest_vertices is None else np.asarray(rest_vertices, float)
         self.n = len(masses)
@@ -177,6 +185,7 @@ class ImplicitSolver:
         self.newton_tol = float(newton_tol)
         self.max_newton = int(max_newton)
         self.stall_ratio = float(stall_ratio)
+        self.quasi_newton_memory = int(quasi_newton_memory)
         self.contact_lag_updates = 0
         self.contact_exact_hessian = False  # True: contact steps factorise the exact energy Hessian (SPD fallback; measured slower on a cotton drape: 1,266 vs 1,058 iterations)
         self._factor_is_exact = False
@@ -282,6 +291,22 @@ class ImplicitSolver:
             self._solve = raw
         self.refactorisations += 1
 
+    def _direction(self, G, memory):
+        """``−H G``: the factor's solve, corrected by the L-BFGS pairs ``memory`` [(s, y, 1/sᵀy)] of this step's
+        accepted iterates (two-loop recursion with the factor as the initial inverse Hessian)."""
+        if not memory:
+            return -self._solve(G)
+        q = G.copy()
+        coefficients = []
+        for s_k, y_k, rho in reversed(memory):
+            a = rho * float(s_k @ q)
+            coefficients.append(a)
+            q -= a * y_k
+        r = self._solve(q)
+        for (s_k, y_k, rho), a in zip(memory, reversed(coefficients)):
+            r += s_k * (a - rho * float(y_k @ r))
+        return -r
+
     # --- forces, merit and residual ---------------------------------------------------------
     def forces(self, x, v, external, with_energy=False):
         """``f = −∇E(x) + external − c_air M v − c_θ Σ θ̇ ∇θ`` ``(n, 3)`` N (and ``(E, Σ θ̇²)`` if asked)."""
@@ -382,6 +407,10 @@ class ImplicitSolver:
             self._refactor(x, contact=contact)
             exact_now = True
         lag_updates = 0
+        step_prev = np.inf  # the last accepted step's max |Δx| since the last factorisation
+        memory = []  # L-BFGS pairs since the last factorisation (constant-Jacobian mode)
+        memory_refac = self.refactorisations
+        use_memory = self.jacobian == "CONSTANT" and self.quasi_newton_memory > 0
         while not converged and iterations < self.max_newton:
             if contact is not None and 0 < iterations and lag_updates < self.contact_lag_updates:
                 contact.update_normal_forces(x)  # friction's normal forces at this iterate
@@ -396,8 +425,14 @@ class ImplicitSolver:
                 exact_now = True
             if self.jacobian == "CONSTANT" and self.rest_vertices is not None and iterations:
                 self._rotation = best_rotation(self.rest_vertices, x, self.masses)  # follow the iterate
-            dx = -self._solve(G)
+            if self.refactorisations != memory_refac:
+                memory, memory_refac = [], self.refactorisations  # a new factor: the pairs were relative to the old one
+            dx = self._direction(G, memory)
             slope = float(G @ dx)
+            if slope >= 0.0 and memory:
+                memory = []
+                dx = -self._solve(G)
+                slope = float(G @ dx)
             if slope >= 0.0 and (self.jacobian == "EXACT" or (contact is not None and self._factor_is_exact)):
                 self._refactor(x, contact=contact, clamped=True)  # indefinite exact Jacobian, not a descent direction: the SPD refresh
                 dx = -self._solve(G)
@@ -438,6 +473,14 @@ class ImplicitSolver:
                 exact_now = True
                 since_refresh = 0
                 continue
+            if use_memory:
+                s_k = alpha * dx
+                y_k = G_try - G
+                sy = float(s_k @ y_k)
+                if sy > 1e-12 * float(np.linalg.norm(s_k) * np.linalg.norm(y_k)):
+                    memory.append((s_k, y_k, 1.0 / sy))
+                    if len(memory) > self.quasi_newton_memory:
+                        memory.pop(0)
             x, G, v, phi = x_try, G_try, v_try, phi_try
             r = r_try
             step = alpha * float(np.abs(dx).max(initial=0.0))
@@ -447,7 +490,11 @@ class ImplicitSolver:
                 converged = True
                 r_prev = r
                 break
-            stalled = r > self.stall_ratio * r_prev or since_refresh >= max(self.max_newton // 2, 2)
+            # stalled: neither the residual nor the step contracts (‖G‖ alone is not monotone under an
+            # inexact Jacobian — it rises now and then on the way in while the steps keep shrinking)
+            stalled = ((r > self.stall_ratio * r_prev and step > self.stall_ratio * step_prev)
+                       or since_refresh >= max(self.max_newton // 2, 2))
+            step_prev = step
             if contact is not None and not stalled and not np.array_equal(contact.active(x)[0], self._contact_active):
                 self._refactor(x, contact=contact)  # the active contacts changed: their stiffness is missing
                 exact_now = True

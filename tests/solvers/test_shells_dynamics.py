@@ -280,6 +280,28 @@ def test_constant_and_exact_jacobian_reach_the_same_steps():
     assert runs["CONSTANT"][1]["jacobian_refactorisations"] < 0.6 * runs["EXACT"][1]["jacobian_refactorisations"]
 
 
+def test_quasi_newton_pairs_reach_the_same_steps_in_fewer_iterations():
+    """The L-BFGS correction of the kept factor (ImplicitSolver.quasi_newton_memory) changes the path, not
+    the converged step: the springing, spinning shell of the test above with and without it."""
+    v, f = _curved_shell()
+    energy = lambda: ShellEnergy([EdgeSpringMembrane(v, f, 30.0), CubicShellBending(v, f, 5e-3)])  # noqa: E731
+    x0 = _curved_shell(r=0.45)[0]
+    spin = np.cross([0.0, 2.0, 0.5], x0 - x0.mean(axis=0))
+    runs = {}
+    for memory in (0, 8):
+        sim = ShellSimulation(v, f, material=SOFT, energy=energy(), initial_vertices=x0, initial_velocities=spin,
+                              frame_dt=1 / 24, substeps=2, newton_tol=1e-11)
+        for solver in {id(sim.solver): sim.solver, id(sim.damped_solver): sim.damped_solver}.values():
+            solver.quasi_newton_memory = memory
+        runs[memory] = (list(sim.iter_frames(12))[-1], sim.stats)
+    assert np.abs(runs[8][0] - runs[0][0]).max() <= 1e-8
+    assert runs[8][1]["unconverged_steps"] == 0 and runs[0][1]["unconverged_steps"] == 0
+    # measured 282 against 311 iterations, 44 against 46 factorisations (tolerance 1e-11: most iterations
+    # sit near round-off, where secant pairs carry little; on the benchmark's rubber tube at 6,400 vertices, 1e-7: 107 vs 151)
+    assert runs[8][1]["newton_iterations"] < runs[0][1]["newton_iterations"]
+    assert runs[8][1]["jacobian_refactorisations"] <= runs[0][1]["jacobian_refactorisations"]
+
+
 def test_constant_jacobian_falls_back_to_the_exact_one_when_newton_stalls():
     """A stiff sheet hanging from one edge swings through 90°: the rest membrane stiffness points the
     wrong way and the constant-Jacobian iteration stalls, so the solver refactorises (and converges)."""
