@@ -104,9 +104,13 @@ class BakeJob:
         ``iter_frames()`` generators), each an array the writer accepts.
     writer : object with ``write(frame, positions)``, ``finish() -> frames`` and
         optionally ``abort()``.
+    closing_reports : optional callable returning ``[(level, message)]`` once the bake is over
+        (what the solver found while it ran, e.g. steps that did not converge); reported before the
+        summary.
     """
 
-    def __init__(self, label: str, frames: list[int], initial, steps: Iterator, writer):
+    def __init__(self, label: str, frames: list[int], initial, steps: Iterator, writer, closing_reports=None):
+        self.closing_reports = closing_reports
         self.label = label
         self.frames = list(frames)
         self.initial = initial
@@ -187,7 +191,8 @@ class BakeOperatorMixin:
     def _finish(self, context, job: BakeJob):
         frames = job.finish()
         level, msg = job.summary(frames)
-        for lvl, m in getattr(self, "extra_reports", []):
+        late = list(job.closing_reports()) if job.closing_reports is not None else []
+        for lvl, m in getattr(self, "extra_reports", []) + late:
             self.report({lvl}, m)
         self.report({level}, msg)
         if bpy.app.background:

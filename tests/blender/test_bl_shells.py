@@ -6,6 +6,7 @@ sphere, PC2, clearing, bad input, cancel and Bake All.
 """
 
 import math
+import re
 
 import bpy
 import numpy as np
@@ -498,3 +499,33 @@ def test_orthotropy_and_plasticity_reach_the_solver(scene):
     s.plastic_rate = 100.0
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
     assert np.abs(_key(obj, 8) - iso_last).max() > 1e-3  # yielding hinges keep the bend: a different motion
+
+
+def test_steps_that_did_not_converge_are_reported(scene, capfd):
+    """Cotton (h²k/m ~ 10⁶) hanging from one edge, 16 × 16 vertices, Newmark at 2 substeps: some steps stop at the
+    iteration limit (measured 2 of 12 at the solver level); the bake finishes, keeps every frame and says how many
+    substeps did not converge and what to try. The linearly implicit integrator solves one linear system per
+    substep: nothing to report."""
+    scene.frame_start, scene.frame_end = 1, 7
+    obj, v = _sheet("Hanging", n=16, plane="XZ")
+    obj.vertex_groups.new(name="top").add([int(i) for i in np.flatnonzero(v[:, 0] < 1e-9)], 1.0, "REPLACE")
+    s = obj.ddg_shell
+    s.material = "COTTON"
+    s.pin_group = "top"
+    s.substeps = 2
+    assert s.integrator == "NEWMARK"
+    capfd.readouterr()
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    out = capfd.readouterr()
+    text = out.out + out.err
+    assert key_names(obj)[-1] == "ddg_shell_0007"
+    assert all(np.isfinite(_key(obj, f)).all() for f in range(1, 8))
+    found = re.search(r"Hanging: (\d+) of (\d+) substeps stopped before Newton converged \(Newmark\)", text)
+    assert found, text[-2000:]
+    assert 1 <= int(found.group(1)) <= int(found.group(2)) == 12
+    assert "Linearly Implicit" in text
+    s.integrator = "LINEARLY_IMPLICIT"
+    capfd.readouterr()
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    out = capfd.readouterr()
+    assert "stopped before Newton converged" not in out.out + out.err
