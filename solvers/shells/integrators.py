@@ -486,7 +486,18 @@ class ImplicitSolver:
             step = alpha * float(np.abs(dx).max(initial=0.0))
             if self.trace is not None:
                 self.trace.append((iterations, r, alpha, step, phi, since_refresh))
-            if (alpha == 1.0 and step <= scale and exact_now) or r == 0.0 or residual_displacement(G) <= scale:
+            # the error left after a full step of a contracting iteration: θ/(1 − θ)·|Δx| with θ = |Δx_k|/|Δx_{k−1}|
+            # (Hairer & Wanner's stopping rule for simplified Newton, which holds for a kept, inexact factor too:
+            # a stale factor that is too stiff gives small steps but a θ near 1). Without it a step that had
+            # converged with the kept factor was not recognised — the exact-factor test needs a refactorisation and
+            # |M⁻¹G| is far above the error of stiff cloth — and the iteration, at round-off level on a saddle of Φ
+            # (hanging cotton), walked away from the solution. With 0.1 × the tolerance (Hairer's κ): a 16 × 16
+            # cotton sheet hanging from an edge, 24 steps, 1,110 → 710 iterations; the stalling stiff sheet of the
+            # tests stays within 5e-6 of the exact-Jacobian run
+            theta = step / step_prev if 0.0 < step_prev < np.inf else np.inf  # none on the first iteration
+            contracted = alpha == 1.0 and theta < 1.0 and theta / (1.0 - theta) * step <= 0.1 * scale
+            if ((alpha == 1.0 and step <= scale and exact_now) or contracted or r == 0.0
+                    or residual_displacement(G) <= scale):
                 converged = True
                 r_prev = r
                 break
