@@ -14,12 +14,12 @@ ratio, and the max vertex deviation at the last frame, relative to the sheet siz
 Jacobian run against (a) the exact-Jacobian run and (b) a 4×-substep constant-Jacobian run (the
 convergence criterion of the issue: ≤ 1 %).
 
-Measured (2 shared cores, load 0.6–1.2, 6 frames, 2 substeps, tol 1e-7, 24 Dec 2026, after an untimed
-warm-up of both solvers, with the L-BFGS correction of the kept factor and the residual-and-step stall
-test): 1,600 vertices 96–216 vs 440–744 ms/step (3.44× and 4.56× in two runs; 13 refactorisations,
-94 iterations in 12 steps), 6,400 vertices 0.83–1.34 vs 2.50–3.92 s (2.92× and 3.00×; 14
-refactorisations, 107 iterations against 52 exact ones); deviation from the 4×-substep run 0.53 % of the
-size, from the exact-Jacobian run < 5e-6. Without the warm-up the first (constant) run paid up to 0.97 s
+Measured (2 shared cores, load 0.6–1.4, 6 frames, 2 substeps, tol 1e-7, 24 Dec 2026, after an untimed
+warm-up of both solvers, with the L-BFGS correction of the kept factor, the residual-and-step stall test
+and the contraction stopping rule; three runs): 1,600 vertices 96–216 vs 355–744 ms/step (2.87×, 3.44×,
+4.56×; 13 refactorisations, 92 iterations in 12 steps), 6,400 vertices 0.78–1.34 vs 2.49–3.92 s (2.92×,
+3.00×, 3.19×; 14 refactorisations, 105 iterations against 52 exact ones); deviation from the 4×-substep run
+0.53 % of the size, from the exact-Jacobian run < 5e-6. Without the warm-up the first (constant) run paid up to 0.97 s
 instead of 0.53 s per factorisation and the ratio at 6,400 read 2.2–2.6. Before the L-BFGS pairs and the
 stall test (14 Dec): 20 refactorisations and 151 iterations at 6,400 vertices, 2.21×. The rubber membrane
 is ~10³ times stiffer than m/h², so every local rotation of the hinges makes the rest Jacobian stale and
