@@ -407,7 +407,7 @@ class ImplicitSolver:
             self._refactor(x, contact=contact)
             exact_now = True
         lag_updates = 0
-        step_prev = np.inf  # the last accepted step's max |Δx| since the last factorisation
+        step_prev = np.inf  # the last accepted step's max |Δx|
         memory = []  # L-BFGS pairs since the last factorisation (constant-Jacobian mode)
         memory_refac = self.refactorisations
         use_memory = self.jacobian == "CONSTANT" and self.quasi_newton_memory > 0
