@@ -647,22 +647,24 @@ class OBJECT_OT_ddg_shell_bake(BakeOperatorMixin, bpy.types.Operator):
         initial = tuple(su.to_local(su.sim.x) for su in setups)
         label = "Shell" if len(targets) == 1 else "Shells"
         label = f"{label} {', '.join(o.name for o in targets[:3])}{'…' if len(targets) > 3 else ''}"
+        # names taken now: the objects may be renamed or deleted while a modal bake runs
+        named = [(su.obj.name, su.sim) for su in setups]
         return BakeJob(label, frames, initial, _frames(setups, frames), _MultiWriter(parts),
-                       closing_reports=lambda: convergence_reports(setups))
+                       closing_reports=lambda: convergence_reports(named))
 
 
-def convergence_reports(setups) -> list[tuple[str, str]]:
-    """A warning per object whose implicit steps stopped before Newton converged (``stats['unconverged_steps']``):
-    its frames are the last iterates, not the solution of the step."""
+def convergence_reports(named_sims) -> list[tuple[str, str]]:
+    """A warning per ``(object name, simulation)`` whose implicit steps stopped before Newton converged
+    (``stats['unconverged_steps']``): its frames are the last iterates, not the solution of the step."""
     out = []
-    for su in setups:
-        stats = getattr(su.sim, "stats", None) or {}
+    for name, sim in named_sims:
+        stats = getattr(sim, "stats", None) or {}
         steps, bad = int(stats.get("steps", 0)), int(stats.get("unconverged_steps", 0))
         if bad:
-            integrator = su.obj.ddg_shell.integrator
+            integrator = sim.integrator  # the one that ran, not the panel's current setting
             hint = ("more substeps, a softer material, or Integrator › Linearly Implicit (one linear solve per "
                     "substep, made for stiff cloth)") if integrator != "LINEARLY_IMPLICIT" else "more substeps"
-            out.append(("WARNING", f"{su.obj.name}: {bad} of {steps} substeps stopped before Newton converged "
+            out.append(("WARNING", f"{name}: {bad} of {steps} substeps stopped before Newton converged "
                                    f"({integrator.replace('_', ' ').title()}); those frames may be inaccurate — try {hint}"))
     return out
 
