@@ -42,8 +42,23 @@ def cache_dir() -> Path:
     return base / f"extension-wheels-{key}"
 
 
-def pins() -> list[str]:
-    return [ln.split("#")[0].strip() for ln in PINS.read_text().splitlines() if ln.split("#")[0].strip()]
+def pins(platform: str | None = None) -> list[str]:
+    """The requirement pins, those of ``platform`` only if given: a pin line may end in
+    ``; platforms = linux-x64 windows-x64`` (a package with wheels for some platforms only)."""
+    out = []
+    for ln in PINS.read_text().splitlines():
+        ln = ln.split("#")[0].strip()
+        if not ln:
+            continue
+        req, _, cond = ln.partition(";")
+        if cond:
+            key, _, value = cond.partition("=")
+            if key.strip() != "platforms" or not set(value.split()) <= set(PLATFORMS):
+                raise SystemExit(f"fetch_wheels: cannot read the pin condition {cond.strip()!r}")
+            if platform is not None and platform not in value.split():
+                continue
+        out.append(req.strip())
+    return out
 
 
 def download(dest: Path) -> None:
@@ -56,7 +71,7 @@ def download(dest: Path) -> None:
             cmd = [
                 sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
                 "--only-binary=:all:", "--no-deps", "--platform", tag, "--python-version", py,
-                "--implementation", "cp", "-d", str(dest), *pins(),
+                "--implementation", "cp", "-d", str(dest), *pins(plat),
             ]
             print(f"fetch_wheels: {plat} cp{py.replace('.', '')}", flush=True)
             subprocess.run(cmd, check=True)

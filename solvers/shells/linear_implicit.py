@@ -37,8 +37,8 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
+from ..sparse_cholesky import SparseCholesky
 from .contact import ground_contacts
 from .forces import _stencil_matrix, bending_damping_matrix
 from .integrators import _is_spring_term, spring_gauss_newton_hessian
@@ -87,7 +87,7 @@ def _block_diagonal(blocks: np.ndarray) -> sp.csr_matrix:
 class LinearlyImplicitStepper:
     """One linearly implicit backward Euler substep of a :class:`.simulation.ShellSimulation` (module docstring).
 
-    Keeps between substeps only the fill-reducing DOF order (:meth:`_dof_order`) and the contacts to
+    Keeps between substeps only the analysed sparse Cholesky (:meth:`_factor_solve`) and the contacts to
     release (module docstring).
     """
 
@@ -95,34 +95,33 @@ class LinearlyImplicitStepper:
         self.sim = sim
         self._released = np.zeros(0, np.int64)  # contact vertices whose constraint pulled last substep
         self._sticking = np.zeros(0, np.int64)  # contact vertices held by static friction
-        self._order = None
-        self._inverse = None
-
-    def _dof_order(self, A) -> np.ndarray:
-        """A fill-reducing order of the DOFs, kept for every substep: SuperLU's minimum degree on the vertex
-        graph of ``A`` — the unconstrained ``M + h²K``, whose pattern does not change (a constrained system
-        loses the rows of held vertices: ordered on the first one, a sheet that starts at rest on a
-        floor with friction got a diagonal pattern and a natural order, and 8× the fill later) — each
-        vertex's three DOFs kept together (supernodes)."""
-        if self._order is None:
-            n = A.shape[0] // 3
-            coo = A.tocoo()
-            graph = sp.csc_matrix((np.ones(len(coo.row)), (coo.row // 3, coo.col // 3)), shape=(n, n))
-            graph = graph + sp.identity(n, format="csc") * (abs(graph).sum() + 1.0)  # nonsingular, same pattern
-            perm = spla.splu(graph, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                             options={"SymmetricMode": True}).perm_c
-            vertices = np.argsort(perm)
-            self._order = (3 * vertices[:, None] + np.arange(3)).ravel()
-            self._inverse = np.argsort(self._order)
-        return self._order
+        self.cholesky = None  # SparseCholesky analysed on the first substep's unconstrained block pattern
 
     def _factor_solve(self, A, b, pattern=None):
-        """Solve the SPD system ``A y = b`` (one factorisation: SuperLU, symmetric mode, the order kept from
-        ``pattern``, a matrix whose pattern holds that of every system, default ``A``)."""
-        order = self._dof_order(A if pattern is None else pattern)
-        lu = spla.splu(sp.csc_matrix(A[order][:, order]), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True})
-        return lu.solve(np.ascontiguousarray(b[order]))[self._inverse]
+        """Solve the SPD system ``A y = b``: one numeric sparse Cholesky factorisation
+        (:class:`~solvers.sparse_cholesky.SparseCholesky`), whose analysis (order, supernodes) is kept from
+        substep to substep. It is first done on ``pattern`` (default ``A``): the unconstrained
+        ``M + h²K``, whose pattern does not change (a constrained system loses the rows of held vertices:
+        analysed on the first one, a sheet that starts at rest on a floor with friction got a diagonal
+        pattern and 8× the fill later). A contact filter ``S A S`` fills the 3 × 3 blocks that bending's
+        ``Q̄ ⊗ I₃`` leaves diagonal, around the contact vertices only: the analysis then grows to the union
+        (it is redone only when a vertex touches for the first time). Analysing the full 3 × 3 block
+        pattern up front instead doubles every factorisation (80 × 80 flag: 84 vs 42 ms)."""
+        if self.cholesky is None:
+            self.cholesky = SparseCholesky(A if pattern is None else pattern, block_size=3)
+        return self.cholesky.factor(A).solve(b)
+
+    def _system_matrix(self, x0) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """The unconstrained ``A = M (1 + h c_air) + h D + h² K`` and ``K`` ``(3n, 3n)`` at ``x0`` (module
+        docstring)."""
+        sim = self.sim
+        h = sim.dt
+        K = psd_stiffness(sim.energy, x0)
+        A = sp.diags(np.repeat(sim.masses * (1.0 + h * sim.air_damping), 3)) + (h * h) * K
+        if sim.bending is not None and sim.bending_damping > 0:
+            _, g, ids = sim.bending.hinge_angle_gradients(x0)
+            A = A + h * bending_damping_matrix(sim.bending_damping, g, ids, sim.n)
+        return sp.csr_matrix(A), K
 
     def _contacts(self, x0, guess, h):
         """Merged ground + collider contacts of the guess: ``(ids, targets, normals, collider velocities, μ)``.
@@ -162,12 +161,12 @@ class LinearlyImplicitStepper:
         n = sim.n
         m = sim.masses
         f = sim._forces(x0, v0, external)
-        K = psd_stiffness(sim.energy, x0)
-        A = sp.diags(np.repeat(m * (1.0 + h * sim.air_damping), 3)) + (h * h) * K
-        if sim.bending is not None and sim.bending_damping > 0:
-            _, g, ids = sim.bending.hinge_angle_gradients(x0)
-            A = A + h * bending_damping_matrix(sim.bending_damping, g, ids, n)
-        A = sp.csr_matrix(A)
+        A, K = self._system_matrix(x0)
+        if self.cholesky is None:  # analysed on a generic state: a flat or axis-aligned sheet has entries
+            # that are zero by accident and would be missing from the pattern (then re-analysed later)
+            rng = np.random.default_rng(0)
+            generic = self._system_matrix(x0 + 1e-2 * sim.mean_edge * rng.standard_normal(x0.shape))[0]
+            self.cholesky = SparseCholesky(generic + A, block_size=3)
         b = h * (f.ravel() - h * (K @ v0.ravel()))
         filt = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
         z = np.zeros((n, 3))

@@ -38,6 +38,7 @@ def test_installed_from_zip_into_isolated_user_dir(addon):
     # the bundled wheels were installed for this Python
     site = USER_DIR / "extensions" / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     assert (site / "scipy").is_dir() and (site / "trimesh").is_dir()
+    assert (site / "cvxopt").is_dir()  # CHOLMOD (shipped for Linux x64 and Windows x64)
     assert not (site / "numpy").exists()  # Blender's own numpy is used
 
 
@@ -86,6 +87,20 @@ def test_bundled_scipy_matches_blender_numpy(addon):
     major, minor, patch = (int(x) for x in numpy.__version__.split(".")[:3])
     assert (1, 26, 4) <= (major, minor, patch) < (2, 7, 0), numpy.__version__  # scipy 1.17.1's requirement
     assert scipy.__version__ == "1.17.1"
+
+
+def test_the_shell_solvers_factorise_with_the_bundled_cholmod(addon):
+    """The installed add-on's sparse Cholesky is CHOLMOD from the bundled cvxopt wheel (under Blender 5.3 the
+    test environment has no cvxopt of its own), and it solves."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    chol_mod = sys.modules[MODULE + ".solvers.sparse_cholesky"] if MODULE + ".solvers.sparse_cholesky" in sys.modules \
+        else __import__(MODULE + ".solvers.sparse_cholesky", fromlist=["SparseCholesky"])
+    assert chol_mod.default_backend() == "CHOLMOD"
+    A = sp.diags([np.full(9, -1.0), np.full(10, 4.0), np.full(9, -1.0)], [-1, 0, 1], format="csr")
+    y = chol_mod.SparseCholesky(A).factor(A).solve(np.ones(10))
+    assert np.allclose(A @ y, 1.0)
 
 
 def test_presets_apply(scene):

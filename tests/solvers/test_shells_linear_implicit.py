@@ -8,10 +8,12 @@ import pytest
 import scipy.sparse as sp
 
 from mesh_factory import icosphere, inclined_plane, sheet
+from solvers import sparse_cholesky
 from solvers.shells import MATERIAL_PRESETS, ShellColliders, ShellMaterial, build_shell_energy
 from solvers.shells.linear_implicit import psd_stiffness
 from solvers.shells.simulation import ShellSimulation, interpolate_track
 from solvers.shells.statics import static_solve
+from solvers.sparse_cholesky import available_backends
 
 SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
 LI = "LINEARLY_IMPLICIT"
@@ -197,28 +199,39 @@ def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
     assert ((sim.x - x0) @ normal).min() > -1e-6  # it stays on the slope
 
 
-def test_the_kept_dof_order_is_that_of_the_unconstrained_system():
-    """The fill-reducing order is computed once, on the first substep: from M + h²K, not from the
-    constrained system — for a sheet lying on a floor that holds only the in-plane blocks (the normal
-    velocity is prescribed), whose pattern lacks bending's 2-ring couplings, and once friction holds every
-    vertex, none at all. Measured on 33 × 24 paper, lifted off such a floor by a bar: 3.4M L+U non-zeros
-    (560 ms per factorisation) with the order of the in-plane pattern, 0.44M (24 ms) with this one."""
+@pytest.mark.parametrize("backend", available_backends())
+def test_the_kept_analysis_is_that_of_the_unconstrained_system(backend, monkeypatch):
+    """The sparse Cholesky analysis (fill-reducing order, supernodes) is done once, on the first substep:
+    from M + h²K at a generic state, not from the constrained system — for a sheet lying on a floor that
+    holds only the in-plane blocks (the normal velocity is prescribed), whose pattern lacks bending's
+    2-ring couplings, and once friction holds every vertex, none at all. Measured on 33 × 24 paper, lifted
+    off such a floor by a bar (SuperLU): 3.4M L+U non-zeros (560 ms per factorisation) with the order of
+    the in-plane pattern, 0.44M (24 ms) with this one. A bent sheet's system then factorises without a new
+    analysis and solves exactly."""
     import scipy.sparse.linalg as spla
 
+    monkeypatch.setattr(sparse_cholesky, "default_backend", lambda: backend)
     v, f = sheet(16, 0.3, z=0.003)
     sim = ShellSimulation(v, f, model="DISCRETE_SHELLS", material=MATERIAL_PRESETS["PAPER"], ground_height=0.0,
                           collision_thickness=0.003, friction=0.5, integrator=LI, frame_dt=1 / 24, substeps=2)
     for _ in range(3):
         sim.step()
+    chol = sim.linear_stepper.cholesky
     assert len(sim.linear_stepper._sticking) == len(v)  # all held: the constrained system is the identity
+    assert chol.backend == backend and chol.analyses == 1
     rng = np.random.default_rng(1)
     K = psd_stiffness(sim.energy, sim.x + 1e-3 * rng.standard_normal(sim.x.shape))  # a bent sheet
     A = sp.csr_matrix(sp.diags(np.repeat(sim.masses, 3)) + sim.dt ** 2 * K)
-    fresh = type(sim.linear_stepper)(sim)._dof_order(A)
+    b = rng.standard_normal(A.shape[0])
+    y = chol.factor(A).solve(b)
+    assert chol.analyses == 1  # its pattern lies in the kept analysis
+    assert np.allclose(A @ y, b, rtol=0, atol=1e-9 * np.abs(b).max())
+    if backend == "SUPERLU":
+        fresh = sparse_cholesky.SparseCholesky(A, backend="SUPERLU", block_size=3)._order
 
-    def fill(perm):
-        lu = spla.splu(sp.csc_matrix(A[perm][:, perm]), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True})
-        return lu.L.nnz + lu.U.nnz
+        def fill(perm):
+            lu = spla.splu(sp.csc_matrix(A[perm][:, perm]), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                           options={"SymmetricMode": True})
+            return lu.L.nnz + lu.U.nnz
 
-    assert fill(sim.linear_stepper._order) <= 1.05 * fill(fresh)
+        assert fill(chol._order) <= 1.05 * fill(fresh)
