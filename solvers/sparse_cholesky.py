@@ -162,6 +162,37 @@ class SparseCholesky:
         self.factorisations += 1
         return self
 
+    def lower_keys(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, cols)`` of the analysed lower triangle in the order :meth:`factor_values` takes."""
+        return self._keys % self._n, self._keys // self._n
+
+    def factor_values(self, values: np.ndarray) -> "SparseCholesky":
+        """Factorise the SPD matrix whose lower triangle is ``values`` on the analysed pattern, in the order
+        of :meth:`lower_keys` (column-major) — no conversion of a scipy matrix. Raises
+        :class:`NotPositiveDefiniteError` like :meth:`factor`."""
+        values = np.asarray(values, float)
+        if self._keys is None or values.shape != self._keys.shape:
+            raise ValueError("the values must match the analysed pattern (lower_keys())")
+        if not np.all(np.isfinite(values)):
+            raise NotPositiveDefiniteError("the matrix has NaN or infinite entries")
+        self._numeric_ok = False
+        if self.backend == "CHOLMOD":
+            self._C.V = _cvx_matrix(values)
+            try:
+                _cholmod.numeric(self._C, self._symbolic)
+            except ArithmeticError as exc:
+                raise NotPositiveDefiniteError(f"the matrix is not positive definite (CHOLMOD pivot {exc})") from None
+        else:
+            n = self._n
+            rows, cols = self._keys % n, self._keys // n
+            lower = sp.csc_matrix((values, (rows, cols)), shape=(n, n))
+            full = lower + sp.tril(lower, -1).T
+            self._lu = spla.splu(sp.csc_matrix(full[self._order][:, self._order]), permc_spec="NATURAL",
+                                 diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        self._numeric_ok = True
+        self.factorisations += 1
+        return self
+
     def solve(self, b: np.ndarray) -> np.ndarray:
         """``A⁻¹ b`` for ``b`` ``(N,)`` or ``(N, k)`` with the latest factor."""
         if not self._numeric_ok:

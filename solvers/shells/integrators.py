@@ -98,17 +98,24 @@ def _is_spring_term(term) -> bool:
     return hasattr(term, "rest_lengths") and hasattr(term, "stiffness") and hasattr(term, "edges")
 
 
+def spring_gauss_newton_blocks(term, x) -> tuple[np.ndarray, np.ndarray]:
+    """``(edges (k, 2), b (k, 3, 3))``: each spring's clamped Hessian block ``b`` (N/m) of
+    :func:`spring_gauss_newton_hessian` (the edge's ``(6, 6)`` matrix is ``[[b, −b], [−b, b]]``)."""
+    e = np.asarray(term.edges, np.int64)
+    d = x[e[:, 1]] - x[e[:, 0]]
+    length = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(length, 1e-300)[:, None]
+    uu = u[:, :, None] * u[:, None, :]
+    tension = np.maximum(0.0, 1.0 - np.asarray(term.rest_lengths, float) / np.maximum(length, 1e-300))
+    b = 2.0 * np.asarray(term.stiffness, float)[:, None, None] * (uu + tension[:, None, None] * (np.eye(3) - uu))
+    return e, b
+
+
 def spring_gauss_newton_hessian(term, x) -> sp.csr_matrix:
     """The spring Hessian with its compressive part clamped: ``2k (êêᵀ + max(0, 1 − |ē|/|e|)(I − êêᵀ))`` per
     edge on its two vertices ``(3n, 3n)`` — PSD, and exact for stretched springs (the tension's geometric
     stiffness is what a hanging cloth needs)."""
-    e = np.asarray(term.edges, np.int64)
-    d = x[e[:, 1]] - x[e[:, 0]]
-    u = d / np.maximum(np.linalg.norm(d, axis=1), 1e-300)[:, None]
-    length = np.linalg.norm(d, axis=1)
-    uu = u[:, :, None] * u[:, None, :]
-    tension = np.maximum(0.0, 1.0 - np.asarray(term.rest_lengths, float) / np.maximum(length, 1e-300))
-    b = 2.0 * np.asarray(term.stiffness, float)[:, None, None] * (uu + tension[:, None, None] * (np.eye(3) - uu))
+    e, b = spring_gauss_newton_blocks(term, x)
     blocks = np.concatenate([np.concatenate([b, -b], 2), np.concatenate([-b, b], 2)], 1)  # (k, 6, 6)
     dof = np.concatenate([3 * e[:, :1] + np.arange(3), 3 * e[:, 1:] + np.arange(3)], 1)  # (k, 6)
     rows = np.repeat(dof, 6, axis=1).ravel()

@@ -38,12 +38,18 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..hinges import hinge_stencils
 from ..sparse_cholesky import SparseCholesky
+from .block_system import VertexBlockPattern
 from .contact import ground_contacts
-from .forces import _stencil_matrix, bending_damping_matrix
-from .integrators import _is_spring_term, spring_gauss_newton_hessian
+from .forces import _stencil_matrix
+from .integrators import _is_spring_term, spring_gauss_newton_blocks, spring_gauss_newton_hessian
 
 __all__ = ["LinearlyImplicitStepper", "psd_stiffness"]
+
+
+class _PatternChanged(Exception):
+    """The block pattern was widened: assemble the step's matrices again."""
 
 
 def _hinge_gauss_newton(term, x) -> sp.csr_matrix:
@@ -76,14 +82,6 @@ def psd_stiffness(energy, x) -> sp.csr_matrix:
     return sp.csr_matrix(K)
 
 
-def _block_diagonal(blocks: np.ndarray) -> sp.csr_matrix:
-    """``(n, 3, 3)`` blocks as a ``(3n, 3n)`` CSR matrix."""
-    n = len(blocks)
-    rows = np.repeat(3 * np.arange(n)[:, None] + np.arange(3), 3, axis=1)  # (n, 9): i i i, i+1 …
-    cols = np.tile(3 * np.arange(n)[:, None] + np.arange(3), (1, 3))
-    return sp.csr_matrix((blocks.reshape(n, 9).ravel(), (rows.ravel(), cols.ravel())), shape=(3 * n, 3 * n))
-
-
 class LinearlyImplicitStepper:
     """One linearly implicit backward Euler substep of a :class:`.simulation.ShellSimulation` (module docstring).
 
@@ -95,33 +93,70 @@ class LinearlyImplicitStepper:
         self.sim = sim
         self._released = np.zeros(0, np.int64)  # contact vertices whose constraint pulled last substep
         self._sticking = np.zeros(0, np.int64)  # contact vertices held by static friction
-        self.cholesky = None  # SparseCholesky analysed on the first substep's unconstrained block pattern
+        self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
+        self.cholesky = None  # SparseCholesky analysed on it
 
-    def _factor_solve(self, A, b, pattern=None):
-        """Solve the SPD system ``A y = b``: one numeric sparse Cholesky factorisation
-        (:class:`~solvers.sparse_cholesky.SparseCholesky`), whose analysis (order, supernodes) is kept from
-        substep to substep. It is first done on ``pattern`` (default ``A``): the unconstrained
-        ``M + h²K``, whose pattern does not change (a constrained system loses the rows of held vertices:
-        analysed on the first one, a sheet that starts at rest on a floor with friction got a diagonal
-        pattern and 8× the fill later). A contact filter ``S A S`` fills the 3 × 3 blocks that bending's
-        ``Q̄ ⊗ I₃`` leaves diagonal, around the contact vertices only: the analysis then grows to the union
-        (it is redone only when a vertex touches for the first time). Analysing the full 3 × 3 block
-        pattern up front instead doubles every factorisation (80 × 80 flag: 84 vs 42 ms)."""
-        if self.cholesky is None:
-            self.cholesky = SparseCholesky(A if pattern is None else pattern, block_size=3)
-        return self.cholesky.factor(A).solve(b)
+    def _setup(self, x0) -> None:
+        """The vertex-block pattern (every pair of vertices sharing a face or a hinge stencil: all that
+        springs, St. Venant–Kirchhoff, hinges, cubic shells and hinge damping couple) and the sparse
+        Cholesky analysed on it (:class:`~solvers.sparse_cholesky.SparseCholesky`), once: the pattern of
+        the unconstrained ``M + h²K`` with full 3 × 3 blocks, which holds every filtered system ``S A S``.
+        (A constrained system loses the rows of held vertices: analysed on the first one, a sheet that
+        starts at rest on a floor with friction got a diagonal pattern and 8× the fill later. Analysing
+        the scalar pattern of a flat sheet instead misses the out-of-plane couplings that are zero there.)
+        Constant parts: ``M (1 + h c_air)`` and ``h² Q̄_θ̄ ⊗ I₃`` of cubic shells and plates."""
+        sim = self.sim
+        f = sim.faces
+        st = hinge_stencils(f, sim.n).vertices
+        pairs_i = [f[:, [0, 1, 2]].ravel(), st[:, [0, 0, 0, 1, 1, 2]].ravel()]
+        pairs_j = [f[:, [1, 2, 0]].ravel(), st[:, [1, 2, 3, 2, 3, 3]].ravel()]
+        self._set_pattern(VertexBlockPattern((np.concatenate(pairs_i), np.concatenate(pairs_j)), sim.n))
 
-    def _system_matrix(self, x0) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-        """The unconstrained ``A = M (1 + h c_air) + h D + h² K`` and ``K`` ``(3n, 3n)`` at ``x0`` (module
-        docstring)."""
+    def _set_pattern(self, pattern: VertexBlockPattern) -> None:
         sim = self.sim
         h = sim.dt
-        K = psd_stiffness(sim.energy, x0)
-        A = sp.diags(np.repeat(sim.masses * (1.0 + h * sim.air_damping), 3)) + (h * h) * K
-        if sim.bending is not None and sim.bending_damping > 0:
-            _, g, ids = sim.bending.hinge_angle_gradients(x0)
-            A = A + h * bending_damping_matrix(sim.bending_damping, g, ids, sim.n)
-        return sp.csr_matrix(A), K
+        self.blocks = pattern
+        self.cholesky = SparseCholesky(pattern.lower_matrix_pattern(), block_size=3)
+        rows, cols = self.cholesky.lower_keys()
+        if not (np.array_equal(rows, pattern.lower_rows) and np.array_equal(cols, pattern.lower_cols)):
+            raise RuntimeError("the sparse Cholesky pattern differs from the block pattern")
+        const_K = np.zeros((pattern.nb, 3, 3))
+        for t in getattr(sim.energy, "terms", [sim.energy]):
+            if hasattr(t, "plate_q") and not _is_spring_term(t):
+                const_K += pattern.from_sparse(t.rest_hessian())
+        self._constant_K = const_K
+        self._mass_blocks = np.zeros((pattern.nb, 3, 3))
+        pattern.add_diagonal(self._mass_blocks, sim.masses * (1.0 + h * sim.air_damping))
+
+    def _stiffness_blocks(self, x0) -> np.ndarray:
+        """``K`` of :func:`psd_stiffness` at ``x0`` as blocks ``(nb, 3, 3)`` of :attr:`blocks`."""
+        P = self.blocks
+        K = self._constant_K.copy()
+        for t in getattr(self.sim.energy, "terms", [self.sim.energy]):
+            if _is_spring_term(t):
+                e, b = spring_gauss_newton_blocks(t, x0)
+                P.add_elements(K, e, np.concatenate([np.concatenate([b, -b], 2), np.concatenate([-b, b], 2)], 1))
+            elif hasattr(t, "rest_weights") and hasattr(t, "hinge_angle_gradients"):
+                _, g, ids = t.hinge_angle_gradients(x0)
+                gflat = g.reshape(len(g), 12)
+                weights = 2.0 * np.asarray(t.rest_weights, float)
+                P.add_elements(K, ids, weights[:, None, None] * gflat[:, :, None] * gflat[:, None, :])
+            elif hasattr(t, "plate_q"):
+                continue  # constant, in _constant_K
+            else:
+                K += self._from_sparse(t.hessian(x0))
+        return K
+
+    def _from_sparse(self, M) -> np.ndarray:
+        """Blocks of a term's own sparse Hessian; a term that couples vertices outside the pattern widens it
+        (the analysis is redone once)."""
+        try:
+            return self.blocks.from_sparse(M)
+        except ValueError:
+            old = self.blocks
+            coo = sp.coo_matrix(M)
+            self._set_pattern(VertexBlockPattern((np.r_[old.bi, coo.row // 3], np.r_[old.bj, coo.col // 3]), old.n))
+            raise _PatternChanged from None
 
     def _contacts(self, x0, guess, h):
         """Merged ground + collider contacts of the guess: ``(ids, targets, normals, collider velocities, μ)``.
@@ -161,13 +196,21 @@ class LinearlyImplicitStepper:
         n = sim.n
         m = sim.masses
         f = sim._forces(x0, v0, external)
-        A, K = self._system_matrix(x0)
-        if self.cholesky is None:  # analysed on a generic state: a flat or axis-aligned sheet has entries
-            # that are zero by accident and would be missing from the pattern (then re-analysed later)
-            rng = np.random.default_rng(0)
-            generic = self._system_matrix(x0 + 1e-2 * sim.mean_edge * rng.standard_normal(x0.shape))[0]
-            self.cholesky = SparseCholesky(generic + A, block_size=3)
-        b = h * (f.ravel() - h * (K @ v0.ravel()))
+        if self.blocks is None:
+            self._setup(x0)
+        while True:
+            try:
+                K = self._stiffness_blocks(x0)
+                break
+            except _PatternChanged:
+                continue
+        P = self.blocks
+        A = self._mass_blocks + (h * h) * K
+        if sim.bending is not None and sim.bending_damping > 0:
+            _, g, ids = sim.bending.hinge_angle_gradients(x0)
+            gflat = g.reshape(len(g), 12)
+            P.add_elements(A, ids, sim.bending_damping * gflat[:, :, None] * gflat[:, None, :], scale=h)
+        b = h * (f - h * P.matvec(K, v0))
         filt = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
         z = np.zeros((n, 3))
         pins = sim.pinned_index
@@ -193,10 +236,10 @@ class LinearlyImplicitStepper:
             filt[ids[stick]] = 0.0
             z[ids[stick]] = cvel[stick] + vn[stick, None] * normal[stick] - v0[ids[stick]] \
                 - np.einsum("ij,ij->i", cvel[stick], normal[stick])[:, None] * normal[stick]
-        S = _block_diagonal(filt)
-        zf = z.ravel()
-        system = S @ A @ S + (sp.identity(3 * n, format="csr") - S)
-        dv = self._factor_solve(system, S @ (b - A @ zf) + zf, pattern=A)
+        constrained = pins if contact is None else np.union1d(pins, contact[0])
+        system = P.filtered(A, filt, constrained)
+        rhs = np.einsum("nij,nj->ni", filt, b - P.matvec(A, z)) + z
+        dv = self.cholesky.factor_values(P.lower_values(system)).solve(rhs.ravel())
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
         v1 = v0 + dv.reshape(n, 3)
@@ -204,7 +247,7 @@ class LinearlyImplicitStepper:
         if contact is not None:
             ids, target, normal, cvel, mu = contact
             n_contacts = len(ids)
-            reaction = (A @ dv - b).reshape(n, 3)[ids]  # the constraint impulse N·s on each contact vertex
+            reaction = (P.matvec(A, dv) - b)[ids]  # the constraint impulse N·s on each contact vertex
             impulse = np.einsum("ij,ij->i", reaction, normal)
             self._released = ids[impulse < 0.0]
             budget = mu * np.maximum(impulse, 0.0)
