@@ -189,19 +189,39 @@ def subdivide_large_triangles(vertices, faces, max_edge: float, max_levels: int 
     return W, f, parent
 
 
-def candidate_pairs(tree: cKDTree, points, bound: float):
+def candidate_pairs(tree: cKDTree, points, bound):
     """Every (point, triangle) pair whose centroid (the points of ``tree``) is within ``bound`` of the point.
 
-    ``points`` ``(P, 3)``; returns ``(point index (K,), triangle index (K,))`` sorted by point. With ``bound``
-    = the largest centroid-to-corner distance + the contact distance, every triangle that comes within the
-    contact distance of a point is in it (a nearest-``k`` query is not: the centroids of long triangles
-    lie far from the part of them that is near).
+    ``points`` ``(P, 3)``; ``bound`` m, a number or one per point ``(P,)``; returns ``(point index (K,),
+    triangle index (K,))`` sorted by point. With ``bound`` = the largest centroid-to-corner distance + the
+    contact distance, every triangle that comes within the contact distance of a point is in it (a
+    nearest-``k`` query is not: the centroids of long triangles lie far from the part of them that is
+    near). Per-point bounds are searched in groups whose bounds lie within a factor √2 (each group with its
+    largest), so one fast vertex does not widen the search of all the others (a cotton sheet falling onto
+    a sphere, 6,400 vertices: 400K pairs per substep with the largest bound for all).
     """
+    points = np.asarray(points, float)
     if len(points) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    m = cKDTree(points).sparse_distance_matrix(tree, bound, output_type="ndarray")
-    order = np.argsort(m["i"], kind="stable")
-    return m["i"][order].astype(np.int64), m["j"][order].astype(np.int64)
+    bound = np.broadcast_to(np.asarray(bound, float), (len(points),))
+    smallest = float(bound.min())
+    if float(bound.max()) <= 1.2 * smallest:
+        groups = [(np.arange(len(points)), float(bound.max()))]
+    else:
+        level = np.floor(2.0 * np.log2(bound / smallest)).astype(np.int64)
+        order = np.argsort(level, kind="stable")
+        cuts = np.flatnonzero(np.diff(level[order])) + 1
+        groups = [(g, float(bound[g].max())) for g in np.split(order, cuts)]
+    vi, ti = [], []
+    for members, radius in groups:
+        m = cKDTree(points[members]).sparse_distance_matrix(tree, radius, output_type="ndarray")
+        if len(groups) > 1:  # keep each pair within its own point's bound
+            m = m[m["v"] <= bound[members][m["i"]]]
+        vi.append(members[m["i"]])
+        ti.append(m["j"])
+    vi, ti = np.concatenate(vi).astype(np.int64), np.concatenate(ti).astype(np.int64)
+    order = np.argsort(vi, kind="stable")
+    return vi[order], ti[order]
 
 
 class ShellColliders:
@@ -291,16 +311,15 @@ class ShellColliders:
         (k,), collider velocity (k, 3), friction (k,))``; one (the deepest) contact per vertex.
         """
         clearance_max = sheet_thickness + float(self.thickness.max())
-        # a vertex may have gone in by as much as it moved this step
-        travel = float(np.sqrt(np.max(np.einsum("ij,ij->i", x - x_prev, x - x_prev), initial=0.0)))
+        # a vertex may have gone in by as much as it moved this step (each its own motion)
+        travel = np.sqrt(np.einsum("ij,ij->i", x - x_prev, x - x_prev))  # (n,)
         bound = self.reach + clearance_max + travel
-        lo, hi = self.lower - bound, self.upper + bound
-        near = movable & np.all((x >= lo) & (x <= hi), axis=1)
+        near = movable & np.all((x >= self.lower - bound[:, None]) & (x <= self.upper + bound[:, None]), axis=1)
         idx = np.flatnonzero(near)
         empty = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros(0))
         if len(idx) == 0:
             return empty
-        vi, ti = candidate_pairs(self.tree, x[idx], bound)
+        vi, ti = candidate_pairs(self.tree, x[idx], bound[idx])
         if len(ti) == 0:
             return empty
         p = x[idx[vi]]
