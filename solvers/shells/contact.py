@@ -835,16 +835,20 @@ def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sh
     th_max = float(col.thickness.max())
     clear_max = sheet_thickness + th_max
     dhat_max = clear_max * (1.0 + band_fraction) + band_floor
-    travel = 2.0 * motion + dhat_max
-    bound = col.reach + dhat_max + travel
-    lo, hi = col.lower - bound, col.upper + bound
+    # how far a vertex may travel during the step's Newton iterations: twice its own predicted motion plus a
+    # quarter of the fastest vertex's (one fast vertex no longer widens everyone's search) plus d̂
+    own = np.sqrt(np.einsum("ij,ij->i", guess - x_start, guess - x_start))
+    travel_all = 2.0 * own + 0.25 * motion + dhat_max  # (n,)
+    bound_all = col.reach + dhat_max + travel_all
+    lo, hi = col.lower - bound_all[:, None], col.upper + bound_all[:, None]
     near = movable & (np.all((x_start >= lo) & (x_start <= hi), axis=1) | np.all((guess >= lo) & (guess <= hi), axis=1))
     idx = np.flatnonzero(near)
     if len(idx) == 0:
         return None
-    vi, ti = candidate_pairs(col.tree, x_start[idx], bound)
+    vi, ti = candidate_pairs(col.tree, x_start[idx], bound_all[idx])
     if len(ti) == 0:
         return None
+    travel = travel_all[idx][vi]  # per pair
     pa, pb, pc, pn = col._prev
     clearance = sheet_thickness + col.thickness[ti]
     p0 = x_start[idx[vi]]
@@ -861,6 +865,7 @@ def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sh
     order = np.lexsort((d0, vi))
     first = np.concatenate([[True], vi[order][1:] != vi[order][:-1]])
     best = order[first]                               # nearest candidate per vertex at the start
+    travel = travel[front]
     keep_v = np.zeros(len(idx), bool)
     np.logical_or.at(keep_v, vi, slack <= travel)
     if not keep_v.any():
