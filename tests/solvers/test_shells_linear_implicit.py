@@ -235,3 +235,33 @@ def test_the_kept_analysis_is_that_of_the_unconstrained_system(backend, monkeypa
             return lu.L.nnz + lu.U.nnz
 
         assert fill(chol._order) <= 1.05 * fill(fresh)
+
+
+@pytest.mark.skipif(len(available_backends()) < 2, reason="needs CHOLMOD and SuperLU to compare")
+def test_cholmod_and_superlu_take_the_same_steps(monkeypatch):
+    """The backend is a speed choice only: cotton pinned at a corner falling onto a sphere (pins, then
+    contacts with friction in the solve) takes the same steps with CHOLMOD and with SuperLU (the fallback
+    where cvxopt is not shipped), to round-off, up to and including the first frame with contacts. (Later
+    a vertex at the edge of the contact band can be caught by one and not the other — round-off decides —
+    and the runs part by millimetres.)"""
+    sims = {}
+    for backend in ("CHOLMOD", "SUPERLU"):
+        monkeypatch.setattr(sparse_cholesky, "default_backend", lambda b=backend: b)
+        sv, sf = icosphere(2, 0.3)
+        v, f = sheet(12, 1.2, z=0.4, centre=True)
+        pinned = np.zeros(len(v), bool)
+        pinned[0] = True
+        sims[backend] = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=ShellColliders(sv, sf),
+                                        collision_thickness=0.004, friction=0.3, pinned=pinned, air_damping=0.5,
+                                        frame_dt=1 / 24, substeps=2, integrator=LI)
+        sims[backend].step()  # the Cholesky is made (with this backend) on the first substep
+        assert sims[backend].linear_stepper.cholesky.backend == backend
+    a, b = sims["CHOLMOD"], sims["SUPERLU"]
+    for _ in range(12):
+        a.step()
+        b.step()
+        assert np.abs(a.x - b.x).max() < 1e-12 * 1.2
+        assert a.stats["contacts_in_solve"] == b.stats["contacts_in_solve"]
+        if a.stats["contacts_in_solve"] > 0:
+            break
+    assert a.stats["contacts_in_solve"] > 0

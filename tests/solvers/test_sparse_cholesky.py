@@ -102,3 +102,19 @@ def test_cholmod_is_the_default_where_the_extension_ships_it():
     if not shipped:
         pytest.skip("no cvxopt wheel is shipped for this platform: SuperLU is the backend there")
     assert default_backend() == "CHOLMOD"
+
+
+def test_the_implicit_solver_factor_falls_back_to_lu_for_an_indefinite_jacobian():
+    """An exact shell Jacobian can be indefinite (compressed springs, the cubic term): the Newmark solver's
+    factor then comes from SuperLU, and still solves."""
+    from solvers.shells.integrators import _factor
+
+    A = _grid_system()
+    indefinite = sp.csr_matrix(A - 3.0 * sp.identity(A.shape[0]))
+    eig = np.linalg.eigvalsh(indefinite.toarray())
+    assert eig.min() < 0 < eig.max()
+    b = np.random.default_rng(2).standard_normal(A.shape[0])
+    solve = _factor(indefinite, None, symmetric=False, cholesky=SparseCholesky(block_size=3))
+    assert np.allclose(indefinite @ solve(b), b, atol=1e-8)
+    spd_solve = _factor(A, None, symmetric=True, cholesky=SparseCholesky(block_size=3))
+    assert np.allclose(A @ spd_solve(b), b, atol=1e-10)
