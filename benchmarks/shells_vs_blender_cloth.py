@@ -21,9 +21,12 @@ cache advances one frame per call), wall time per frame.
 
 Ours: ``operators.shells.build_simulation`` — the very set-up the bake
 operator builds from the scene (pins, wind fields, collision objects,
-cotton defaults, the scene's gravity) — then ``sim.step()`` per frame, wall
-time per frame (writing shape keys excluded; Blender's time excludes drawing
-too). ``converged_deviation``: max vertex distance at the last frame between
+cotton defaults, the scene's gravity) with *Integrator › Linearly Implicit*,
+the add-on's fast cloth mode (one sparse Cholesky per substep; the operator's
+default, energy-conserving Newmark is timed with ``--integrator NEWMARK`` —
+on stiff cotton its Newton loop costs 25–60× more) — then ``sim.step()`` per
+frame, wall time per frame (writing shape keys excluded; Blender's time
+excludes drawing too). The JSON's ``integrator`` says which one ran. ``converged_deviation``: max vertex distance at the last frame between
 this run and a run with 4× the substeps, over the sheet size (1 m); the
 issue's bar is ≤ 0.01.
 
@@ -158,8 +161,10 @@ def main():
     ap.add_argument("--scene", choices=("flag", "drape"), default="flag")
     ap.add_argument("--substeps", type=int, default=0, help="our substeps per frame (0: the operator's default)")
     ap.add_argument("--skip-blender", action="store_true", help="time only ours (for quick tuning)")
-    ap.add_argument("--integrator", default="", choices=("", "NEWMARK", "BACKWARD_EULER", "EXPLICIT", "LINEARLY_IMPLICIT"),
-                    help="our integrator (default: the operator's, Newmark)")
+    ap.add_argument("--integrator", default="LINEARLY_IMPLICIT",
+                    choices=("", "NEWMARK", "BACKWARD_EULER", "EXPLICIT", "LINEARLY_IMPLICIT"),
+                    help="our integrator (default: Linearly Implicit, the fast cloth mode; '' = the operator's "
+                         "default, Newmark)")
     args = ap.parse_args()
     if args.frames < 2:
         raise SystemExit("--frames must be at least 2")

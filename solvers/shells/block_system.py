@@ -114,6 +114,30 @@ class VertexBlockPattern:
         local = elements.reshape(k, s, 3, s, 3).transpose(0, 1, 3, 2, 4).reshape(k * s * s, 9)[flat]
         blocks += (scale * (G @ local)).reshape(self.nb, 3, 3)
 
+    def add_springs(self, blocks: np.ndarray, edges: np.ndarray, spring_blocks: np.ndarray, scale: float = 1.0) -> None:
+        """``blocks +=`` each edge's ``[[b, −b], [−b, b]]`` for symmetric ``spring_blocks`` ``b`` ``(k, 3, 3)`` on
+        ``edges`` ``(k, 2)`` — in place; the same sum as :meth:`add_elements`, without the ``(k, 6, 6)``."""
+        edges = np.asarray(edges, np.int64)
+        key = ("springs", edges.shape, edges.ctypes.data)
+        hit = self._scatters.get(key)
+        if hit is None or not np.array_equal(hit[0], edges):
+            off = self.block_index(edges.max(axis=1), edges.min(axis=1))
+            if np.any(off < 0) or np.any(edges[:, 0] == edges[:, 1]):
+                raise ValueError("element stencils couple vertices outside the block pattern")
+            unique = len(np.unique(off)) == len(off)
+            k = len(edges)
+            ends = sp.csr_matrix((np.ones(2 * k), (edges.T.ravel(), np.r_[np.arange(k), np.arange(k)])),
+                                 shape=(self.n, k))
+            hit = (edges.copy(), off, unique, ends)
+            self._scatters[key] = hit
+        _, off, unique, ends = hit
+        b = scale * spring_blocks
+        if unique:
+            blocks[off] -= b
+        else:
+            np.subtract.at(blocks, off, b)
+        blocks[self.diagonal] += (ends @ b.reshape(len(b), 9)).reshape(self.n, 3, 3)
+
     def from_sparse(self, M: sp.spmatrix) -> np.ndarray:
         """``(nb, 3, 3)`` blocks of a symmetric sparse ``(3n, 3n)`` matrix (its lower blocks). Raises
         ``ValueError`` for an entry outside the pattern."""

@@ -95,6 +95,7 @@ class LinearlyImplicitStepper:
         self._sticking = np.zeros(0, np.int64)  # contact vertices held by static friction
         self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
         self.cholesky = None  # SparseCholesky analysed on it
+        self.pattern_setups = 0  # 1, or more if a term coupled vertices outside the pattern (it widens)
 
     def _setup(self, x0) -> None:
         """The vertex-block pattern (every pair of vertices sharing a face or a hinge stencil: all that
@@ -116,6 +117,7 @@ class LinearlyImplicitStepper:
         sim = self.sim
         h = sim.dt
         self.blocks = pattern
+        self.pattern_setups += 1
         self.cholesky = SparseCholesky(pattern.lower_matrix_pattern(), block_size=3)
         rows, cols = self.cholesky.lower_keys()
         if not (np.array_equal(rows, pattern.lower_rows) and np.array_equal(cols, pattern.lower_cols)):
@@ -134,8 +136,7 @@ class LinearlyImplicitStepper:
         K = self._constant_K.copy()
         for t in getattr(self.sim.energy, "terms", [self.sim.energy]):
             if _is_spring_term(t):
-                e, b = spring_gauss_newton_blocks(t, x0)
-                P.add_elements(K, e, np.concatenate([np.concatenate([b, -b], 2), np.concatenate([-b, b], 2)], 1))
+                P.add_springs(K, *spring_gauss_newton_blocks(t, x0))
             elif hasattr(t, "rest_weights") and hasattr(t, "hinge_angle_gradients"):
                 _, g, ids = t.hinge_angle_gradients(x0)
                 gflat = g.reshape(len(g), 12)

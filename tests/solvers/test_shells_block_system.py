@@ -51,6 +51,23 @@ def pattern_elements(M, st):
     return E + E.transpose(0, 2, 1)
 
 
+def test_springs_add_as_their_six_by_six_elements(hinge_system):
+    pattern, blocks, M, rng = hinge_system
+    v, f = sheet(7, 1.0)
+    edges = np.unique(np.sort(np.r_[f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1), axis=0)[:, ::-1].copy()
+    B = rng.standard_normal((len(edges), 3, 3))
+    B = B + B.transpose(0, 2, 1)
+    via_elements = np.zeros_like(blocks)
+    pattern.add_elements(via_elements, edges, np.concatenate([np.concatenate([B, -B], 2), np.concatenate([-B, B], 2)], 1))
+    direct = np.zeros_like(blocks)
+    pattern.add_springs(direct, edges, B, scale=2.0)
+    pattern.add_springs(direct, edges, B, scale=-1.0)  # cached second call
+    assert np.abs(direct - via_elements).max() <= 1e-13 * np.abs(B).max()
+    twice = np.zeros_like(blocks)
+    pattern.add_springs(twice, np.r_[edges, edges], np.r_[B, B])  # repeated edges add up
+    assert np.abs(twice - 2 * via_elements).max() <= 1e-13 * np.abs(B).max()
+
+
 def test_filter_equals_the_sparse_product(hinge_system):
     """Pinned vertices (S = 0), contact normals (S = I − nnᵀ) and the rest (S = I)."""
     pattern, blocks, M, rng = hinge_system

@@ -10,6 +10,7 @@ import scipy.sparse as sp
 from mesh_factory import icosphere, inclined_plane, sheet
 from solvers import sparse_cholesky
 from solvers.shells import MATERIAL_PRESETS, ShellColliders, ShellMaterial, build_shell_energy
+from solvers.shells.materials import ShellEnergy
 from solvers.shells.linear_implicit import psd_stiffness
 from solvers.shells.simulation import ShellSimulation, interpolate_track
 from solvers.shells.statics import static_solve
@@ -47,6 +48,57 @@ def test_with_linear_forces_it_is_backward_euler():
             sim.step()
         runs.append(sim.x.copy())
     assert np.abs(runs[0] - runs[1]).max() <= 1e-9 * np.abs(runs[1]).max()
+
+
+class _TetherEnergy:
+    """``E = ½ k |x_a − x_b|²`` between two far vertices: a term with only its own sparse Hessian, coupling
+    vertices no face or hinge couples."""
+
+    def __init__(self, n, a, b, k):
+        self.n_vertices, self.a, self.b, self.k = n, a, b, k
+        d = np.zeros((3, 3 * n))
+        d[:, 3 * a:3 * a + 3] = np.eye(3)
+        d[:, 3 * b:3 * b + 3] = -np.eye(3)
+        self._H = sp.csr_matrix(k * d.T @ d)
+
+    def energy(self, x):
+        return 0.5 * self.k * float(np.sum((x[self.a] - x[self.b]) ** 2))
+
+    def gradient(self, x):
+        return (self._H @ np.asarray(x, float).ravel()).reshape(-1, 3)
+
+    def energy_and_gradient(self, x):
+        return self.energy(x), self.gradient(x)
+
+    def hessian(self, x):
+        return self._H
+
+    def rest_hessian(self):
+        return self._H
+
+
+def test_a_term_coupling_vertices_outside_the_mesh_stencils_widens_the_pattern():
+    """A custom term (a tether between opposite corners) is assembled through its own Hessian: the block
+    pattern and the Cholesky analysis grow once to hold it, and the step is still exactly backward Euler
+    (linear forces: the converged BACKWARD_EULER integrator, to round-off)."""
+    v, f = sheet(7, 1.0)
+    rng = np.random.default_rng(4)
+    v0 = 0.3 * rng.standard_normal(v.shape)
+    runs = []
+    for integrator, extra in ((LI, {}), ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
+        plate = build_shell_energy(v, f, SOFT, membrane="NONE")
+        energy = ShellEnergy([*plate.terms, _TetherEnergy(len(v), 0, len(v) - 1, 50.0)])
+        sim = ShellSimulation(v, f, material=SOFT, energy=energy, initial_velocities=v0, gravity=(0, 0, 0),
+                              integrator=integrator, frame_dt=0.02, substeps=1, **extra)
+        for _ in range(20):
+            sim.step()
+        runs.append(sim.x.copy())
+        if integrator == LI:
+            assert sim.linear_stepper.pattern_setups == 2  # the mesh's pattern, then the union with the tether
+            assert sim.linear_stepper.cholesky.analyses == 1
+            assert sim.linear_stepper.blocks.block_index(np.array([len(v) - 1]), np.array([0]))[0] >= 0
+    assert np.abs(runs[0] - runs[1]).max() <= 1e-9 * np.abs(runs[1]).max()
+    assert np.linalg.norm(runs[0][0] - runs[0][-1]) < np.linalg.norm(v[0] - v[-1])  # the tether pulled
 
 
 def test_momentum_conserved_and_energy_dissipated():
