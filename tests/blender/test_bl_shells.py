@@ -504,8 +504,8 @@ def test_orthotropy_and_plasticity_reach_the_solver(scene):
 def test_steps_that_did_not_converge_are_reported(scene, capfd):
     """Cotton (h²k/m ~ 10⁶) hanging from one edge, 16 × 16 vertices, Newmark at 2 substeps: some steps stop at the
     iteration limit (measured 2 of 12 at the solver level); the bake finishes, keeps every frame and says how many
-    substeps did not converge and what to try. The linearly implicit integrator solves one linear system per
-    substep: nothing to report."""
+    substeps did not converge and what to try. With the exact Jacobian (full Newton) every step converges, and
+    the linearly implicit integrator solves one linear system per substep: nothing to report."""
     scene.frame_start, scene.frame_end = 1, 7
     obj, v = _sheet("Hanging", n=16, plane="XZ")
     obj.vertex_groups.new(name="top").add([int(i) for i in np.flatnonzero(v[:, 0] < 1e-9)], 1.0, "REPLACE")
@@ -523,7 +523,13 @@ def test_steps_that_did_not_converge_are_reported(scene, capfd):
     found = re.search(r"Hanging: (\d+) of (\d+) substeps stopped before Newton converged \(Newmark\)", text)
     assert found, text[-2000:]
     assert 1 <= int(found.group(1)) <= int(found.group(2)) == 12
-    assert "Linearly Implicit" in text
+    assert "Linearly Implicit" in text and "Jacobian › Exact" in text
+    s.jacobian = "EXACT"  # the first advice: full Newton converges on stiff cotton
+    capfd.readouterr()
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    out = capfd.readouterr()
+    assert "stopped before Newton converged" not in out.out + out.err
+    s.jacobian = "CONSTANT"
     s.integrator = "LINEARLY_IMPLICIT"
     capfd.readouterr()
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
