@@ -5,11 +5,13 @@ open), Coulomb friction on a slope, self-collision; the contact energies of the 
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from mesh_factory import grid_disk, icosphere, inclined_plane, sheet
 from solvers.shells import MATERIAL_PRESETS, ShellMaterial
-from solvers.shells.contact import (ShellColliders, build_contact_potential, closest_points_barycentric,
-                                    contact_penalty, point_triangle_distance, subdivide_large_triangles)
+from solvers.shells.contact import (ShellColliders, build_contact_potential, candidate_pairs,
+                                    closest_points_barycentric, contact_penalty, point_triangle_distance,
+                                    subdivide_large_triangles)
 from solvers.shells.simulation import ShellInputError, ShellSimulation
 
 SOFT = ShellMaterial.from_rigidities(0.1, 1.0e-4, 200.0, 0.3)
@@ -425,3 +427,21 @@ def test_cloth_at_rest_on_the_ground_stays_there():
     assert np.abs(sim.x - x0).max() < 1e-4
     assert np.abs(sim.v).max() < 1e-3
     assert sim.stats["contact_fallbacks"] == 0
+
+
+def test_candidate_pairs_with_per_point_bounds_are_exactly_the_brute_force_ones():
+    """Every (point, centroid) pair within that point's own bound, none outside it — for bounds spread over
+    four orders of magnitude (grouped by a factor √2) and for one common bound."""
+    rng = np.random.default_rng(7)
+    centroids = rng.uniform(-1, 1, (400, 3))
+    points = rng.uniform(-1.2, 1.2, (300, 3))
+    tree = cKDTree(centroids)
+    dist = np.linalg.norm(points[:, None, :] - centroids[None, :, :], axis=2)
+    for bound in (10.0 ** rng.uniform(-3, 0, len(points)), np.full(len(points), 0.3), 0.3):
+        vi, ti = candidate_pairs(tree, points, bound)
+        b = np.broadcast_to(np.asarray(bound, float), (len(points),))
+        expected = {(int(i), int(j)) for i, j in zip(*np.nonzero(dist <= b[:, None]))}
+        assert set(zip(vi.tolist(), ti.tolist())) == expected
+        assert len(vi) == len(expected) and np.all(np.diff(vi) >= 0)  # no duplicates, sorted by point
+    empty = candidate_pairs(tree, np.zeros((0, 3)), 0.1)
+    assert len(empty[0]) == 0 and len(empty[1]) == 0
