@@ -41,6 +41,7 @@ from ..ddg_addon.panels import DDGPhysicsPanel
 from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
 from ..solvers import shells
+from ..solvers.sparse_cholesky import default_backend
 
 PREFIX = "ddg_shell_"
 SOLVER = "shell"
@@ -781,10 +782,12 @@ class DDG_PT_shell_physics(DDGPhysicsPanel, bpy.types.Panel):
         if s.integrator in ("NEWMARK", "BACKWARD_EULER") and (s.use_ground or (
                 s.use_collisions and any(m.type == "COLLISION" for o in context.scene.objects if o is not obj
                                          for m in o.modifiers))):
-            # measured: cotton draped on a sphere, 1,600 vertices, 4.7 s vs 0.19 s per frame
+            # measured: cotton draped on a sphere, 1,600 vertices, 3.1 s vs 0.10 s per frame
             col.label(text="In contact, Linearly Implicit bakes far faster", icon="INFO")
         if s.integrator != "LINEARLY_IMPLICIT":
             col.prop(s, "jacobian")
+        if default_backend() != "CHOLMOD":  # no cvxopt wheel for this platform (macOS)
+            col.label(text="Sparse solver: SuperLU (no CHOLMOD here), bakes are slower", icon="INFO")
         col.prop(s, "substeps")
         col.prop(s, "output")
         col.label(text=f"Frames {context.scene.frame_start}–{context.scene.frame_end} (scene range)")
