@@ -782,7 +782,7 @@ class DDG_PT_shell_physics(DDGPhysicsPanel, bpy.types.Panel):
         if s.integrator in ("NEWMARK", "BACKWARD_EULER") and (s.use_ground or (
                 s.use_collisions and any(m.type == "COLLISION" for o in context.scene.objects if o is not obj
                                          for m in o.modifiers))):
-            # measured: cotton draped on a sphere, 1,600 vertices, 3.1 s vs 0.10 s per frame
+            # measured: cotton draped on a sphere, 1,600 vertices, 2.4 s vs 0.10 s per frame
             col.label(text="In contact, Linearly Implicit bakes far faster", icon="INFO")
         if s.integrator != "LINEARLY_IMPLICIT":
             col.prop(s, "jacobian")

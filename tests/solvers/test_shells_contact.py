@@ -445,3 +445,30 @@ def test_candidate_pairs_with_per_point_bounds_are_exactly_the_brute_force_ones(
         assert len(vi) == len(expected) and np.all(np.diff(vi) >= 0)  # no duplicates, sorted by point
     empty = candidate_pairs(tree, np.zeros((0, 3)), 0.1)
     assert len(empty[0]) == 0 and len(empty[1]) == 0
+
+
+def test_nearest_collider_triangle_pruning_matches_measuring_every_candidate():
+    """The contact potential measures only the candidates whose centroid bound can beat the nearest one of
+    the last evaluation: distances, normals and Hessians equal measuring every candidate pair, over
+    iterates that move the sheet across the sphere's triangles."""
+    sv, sf = icosphere(2, 0.3)
+    col = ShellColliders(sv, sf)
+    v, f = sheet(10, 0.5, z=0.31, centre=True)
+    n = len(v)
+    rng = np.random.default_rng(11)
+    guess = v + [0.0, 0.0, -0.02]
+    pot = build_contact_potential(v, guess, np.ones(n, bool), np.full(n, 1e-3), 1 / 48, 0.25, colliders=col,
+                                  sheet_thickness=0.005)
+    assert pot is not None and len(pot.coll["vertices"]) > 20
+    c = pot.coll
+    ps = c["pair_slot"]
+    assert len(ps) > 5 * len(c["vertices"])  # several candidates per slot: something to prune
+    for step in range(6):
+        x = guess + 0.01 * step * np.array([1.0, 0.5, 0.0]) + 2e-3 * rng.standard_normal(guess.shape)
+        d, nrm, H = pot._collider_distances(x, with_hessian=True)
+        p = x[c["vertices"][ps]]
+        full = point_triangle_distance(p, c["a"], c["b"], c["c"], True)
+        order = np.lexsort((np.abs(full[0]), ps))
+        best = order[np.concatenate([[True], ps[order][1:] != ps[order][:-1]])]
+        assert np.array_equal(d, full[0][best]) and np.array_equal(nrm, full[1][best])
+        assert np.array_equal(H, full[3][best])
