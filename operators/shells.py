@@ -669,9 +669,10 @@ def convergence_reports(named_sims) -> list[tuple[str, str]]:
             else:
                 hint = ("more substeps, a softer material, or Integrator › Linearly Implicit (one linear solve per "
                         "substep, made for stiff cloth)")
-                if getattr(sim, "jacobian", "EXACT") == "CONSTANT":
+                if getattr(sim, "jacobian", "EXACT") == "CONSTANT" and not stats.get("contacts_in_solve", 0):
                     # measured: a 30 × 30 cotton flag in wind, 3 Newton iterations per step and none unconverged
-                    # with the exact Jacobian, 54 per step and 18 of 24 unconverged with the constant one
+                    # with the exact Jacobian, 54 per step and 18 of 24 unconverged with the constant one (in
+                    # contact it does not help: a cotton drape, 9 vs 11 of 32 unconverged)
                     hint = "Jacobian › Exact (full Newton: stiff cloth converges in a few iterations), " + hint
             out.append(("WARNING", f"{name}: {bad} of {steps} substeps stopped before Newton converged "
                                    f"({integrator.replace('_', ' ').title()}); those frames may be inaccurate — try {hint}"))
