@@ -299,7 +299,9 @@ class ShellColliders:
         n = np.cross(self.b - self.a, self.c - self.a)
         self.normal = n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
         centroid = (self.a + self.b + self.c) / 3.0
-        self.reach = float(np.max(np.linalg.norm(np.stack([self.a, self.b, self.c]) - centroid, axis=2)))
+        self.centroid = centroid
+        self.radius = np.max(np.linalg.norm(np.stack([self.a, self.b, self.c]) - centroid, axis=2), axis=0)  # (T,)
+        self.reach = float(self.radius.max())
         self.lower = p.min(axis=0)
         self.upper = p.max(axis=0)
         self.tree = cKDTree(centroid)
@@ -322,6 +324,27 @@ class ShellColliders:
         vi, ti = candidate_pairs(self.tree, x[idx], bound[idx])
         if len(ti) == 0:
             return empty
+        # the side the vertex came from: the triangle's plane at the step's start
+        pa, _, _, pn = self._prev
+        clearance_all = sheet_thickness + self.thickness[ti]
+        front = np.flatnonzero(_dot(x_prev[idx[vi]] - pa[ti], pn[ti]) >= -clearance_all)
+        if len(front) == 0:
+            return empty
+        # per vertex the nearest front triangle (the contact feature): only the pairs whose centroid bound
+        # |p − centroid| − radius does not exceed the distance to the front pair of smallest bound can be it
+        # (same result as measuring them all; a drape: a fraction of the pairs measured)
+        p_front = x[idx[vi[front]]]
+        lower = np.linalg.norm(p_front - self.centroid[ti[front]], axis=1) - self.radius[ti[front]]
+        o = np.lexsort((lower, vi[front]))
+        vo = vi[front][o]
+        seed = front[o[np.concatenate([[True], vo[1:] != vo[:-1]])]]
+        ps = x[idx[vi[seed]]]
+        qs, _ = closest_points_barycentric(ps, self.a[ti[seed]], self.b[ti[seed]], self.c[ti[seed]])
+        upper = np.full(len(idx), np.inf)
+        upper[vi[seed]] = np.linalg.norm(ps - qs, axis=1)
+        ub = upper[vi[front]]
+        keep = front[lower <= ub + 1e-9 * (ub + self.radius[ti[front]])]
+        vi, ti = vi[keep], ti[keep]
         p = x[idx[vi]]
         q, w = closest_points_barycentric(p, self.a[ti], self.b[ti], self.c[ti])
         d = p - q
@@ -330,20 +353,11 @@ class ShellColliders:
         side = _dot(d, nrm)
         signed = np.where(side >= 0, dist, -dist)
         clearance = sheet_thickness + self.thickness[ti]
-        # the side the vertex came from: the triangle's plane at the step's start
-        pa, _, _, pn = self._prev
-        prev_side = _dot(x_prev[idx[vi]] - pa[ti], pn[ti])
-        came_from_front = prev_side >= -clearance
         pen = clearance - signed
-        # per vertex the nearest triangle (the contact feature), then penetration on it
-        cand = np.flatnonzero(came_from_front)
-        if len(cand) == 0:
-            return empty
-        order = np.lexsort((dist[cand], vi[cand]))
-        cand = cand[order]
-        cv = vi[cand]
+        order = np.lexsort((dist, vi))
+        cv = vi[order]
         first = np.concatenate([[True], cv[1:] != cv[:-1]])
-        sel = cand[first]
+        sel = order[first]
         sel = sel[pen[sel] > 0]
         if len(sel) == 0:
             return empty

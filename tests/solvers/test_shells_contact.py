@@ -472,3 +472,46 @@ def test_nearest_collider_triangle_pruning_matches_measuring_every_candidate():
         best = order[np.concatenate([[True], ps[order][1:] != ps[order][:-1]])]
         assert np.array_equal(d, full[0][best]) and np.array_equal(nrm, full[1][best])
         assert np.array_equal(H, full[3][best])
+
+
+def _contacts_measuring_every_pair(col, x_prev, x, thickness):
+    """Reference for :meth:`ShellColliders.contacts`' choice: the nearest front candidate of every vertex."""
+    n = len(x)
+    travel = np.linalg.norm(x - x_prev, axis=1)
+    bound = col.reach + thickness + float(col.thickness.max()) + travel
+    vi, ti = candidate_pairs(col.tree, x, bound)
+    pa, _, _, pn = col._prev
+    clearance = thickness + col.thickness[ti]
+    front = np.einsum("ij,ij->i", x_prev[vi] - pa[ti], pn[ti]) >= -clearance
+    vi, ti, clearance = vi[front], ti[front], clearance[front]
+    q, _ = closest_points_barycentric(x[vi], col.a[ti], col.b[ti], col.c[ti])
+    dist = np.linalg.norm(x[vi] - q, axis=1)
+    side = np.einsum("ij,ij->i", x[vi] - q, col.normal[ti])
+    pen = clearance - np.where(side >= 0, dist, -dist)
+    order = np.lexsort((dist, vi))
+    best = order[np.concatenate([[True], vi[order][1:] != vi[order][:-1]])]
+    best = best[pen[best] > 0]
+    return vi[best], q[best]
+
+
+def test_collider_contacts_prune_to_the_same_nearest_triangles():
+    """``ShellColliders.contacts`` measures only the candidates whose centroid bound can beat the nearest
+    front one: the same contact vertices and contact points as measuring every candidate, for sheets
+    resting on, sinking into and moving fast past a sphere."""
+    sv, sf = icosphere(2, 0.3)
+    col = ShellColliders(sv, sf, thickness=0.001)
+    v, f = sheet(14, 0.8, z=0.0, centre=True)
+    rng = np.random.default_rng(5)
+    thickness = 0.004
+    for trial in range(8):
+        # sheet points scattered around the sphere's surface, some inside, moving up to 5 cm in the step
+        dirs = rng.standard_normal((len(v), 3))
+        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        x = dirs * (0.3 + rng.uniform(-0.01, 0.02, (len(v), 1)))
+        x_prev = x + rng.uniform(0.0, 0.05, (len(v), 1)) * dirs * (1 if trial % 2 else 0.2)
+        ids, target, normal, depth, vel, mu = col.contacts(x_prev, x, np.ones(len(v), bool), thickness, 1 / 48, 0.3)
+        ref_ids, ref_q = _contacts_measuring_every_pair(col, x_prev, x, thickness)
+        assert len(ids) > 10
+        assert np.array_equal(ids, ref_ids)
+        clearance = thickness + 0.001
+        assert np.allclose(target - clearance * normal, ref_q, rtol=0, atol=1e-12)
