@@ -189,6 +189,16 @@ def subdivide_large_triangles(vertices, faces, max_edge: float, max_levels: int 
     return W, f, parent
 
 
+def _first_minimum_per_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """Per run of equal ``groups`` (sorted, ``(K,)``) the index of its smallest ``values`` entry, the first one
+    among equals — what a stable sort by ``(group, value)`` puts first, without the sort."""
+    starts = np.flatnonzero(np.concatenate([[True], groups[1:] != groups[:-1]]))
+    lowest = np.minimum.reduceat(values, starts)
+    run = np.cumsum(np.concatenate([[False], groups[1:] != groups[:-1]]))  # run number of each entry
+    hit = np.flatnonzero(values == lowest[run])
+    return hit[np.concatenate([[True], run[hit][1:] != run[hit][:-1]])]
+
+
 def candidate_pairs(tree: cKDTree, points, bound):
     """Every (point, triangle) pair whose centroid (the points of ``tree``) is within ``bound`` of the point.
 
@@ -335,9 +345,7 @@ class ShellColliders:
         # (same result as measuring them all; a drape: a fraction of the pairs measured)
         p_front = x[idx[vi[front]]]
         lower = np.linalg.norm(p_front - self.centroid[ti[front]], axis=1) - self.radius[ti[front]]
-        o = np.lexsort((lower, vi[front]))
-        vo = vi[front][o]
-        seed = front[o[np.concatenate([[True], vo[1:] != vo[:-1]])]]
+        seed = front[_first_minimum_per_group(lower, vi[front])]
         ps = x[idx[vi[seed]]]
         qs, _ = closest_points_barycentric(ps, self.a[ti[seed]], self.b[ti[seed]], self.c[ti[seed]])
         upper = np.full(len(idx), np.inf)
@@ -354,10 +362,7 @@ class ShellColliders:
         signed = np.where(side >= 0, dist, -dist)
         clearance = sheet_thickness + self.thickness[ti]
         pen = clearance - signed
-        order = np.lexsort((dist, vi))
-        cv = vi[order]
-        first = np.concatenate([[True], cv[1:] != cv[:-1]])
-        sel = order[first]
+        sel = _first_minimum_per_group(dist, vi)  # the nearest (first of equals, as a stable sort gives)
         sel = sel[pen[sel] > 0]
         if len(sel) == 0:
             return empty
@@ -665,9 +670,7 @@ class ContactPotential:
         out = point_triangle_distance(p[keep], c["a"][keep], c["b"][keep], c["c"][keep], with_hessian)
         d, nrm = out[0], out[1]
         # nearest kept candidate per slot by unsigned distance (kept pairs stay grouped by slot, in order)
-        order = np.lexsort((np.abs(d), pk))
-        first = np.concatenate([[True], pk[order][1:] != pk[order][:-1]])
-        best = order[first]
+        best = _first_minimum_per_group(np.abs(d), pk)
         assert len(best) == k
         self._nearest_pair = keep[best]
         H = out[3][best] if with_hessian else None

@@ -515,3 +515,14 @@ def test_collider_contacts_prune_to_the_same_nearest_triangles():
         assert np.array_equal(ids, ref_ids)
         clearance = thickness + 0.001
         assert np.allclose(target - clearance * normal, ref_q, rtol=0, atol=1e-12)
+
+
+def test_first_minimum_per_group_is_what_a_stable_sort_puts_first():
+    from solvers.shells.contact import _first_minimum_per_group
+
+    rng = np.random.default_rng(3)
+    groups = np.sort(rng.integers(0, 50, 600))
+    values = rng.integers(0, 6, 600).astype(float)  # many ties
+    order = np.lexsort((values, groups))
+    expected = order[np.concatenate([[True], groups[order][1:] != groups[order][:-1]])]
+    assert np.array_equal(_first_minimum_per_group(values, groups), expected)
