@@ -37,17 +37,22 @@ def test_with_linear_forces_it_is_backward_euler():
     """A plate with bending only (IBM: E = ½ xᵀ(Q̄ ⊗ I₃)x, linear forces): one Newton step is the whole
     backward Euler step, so it matches the converged BACKWARD_EULER integrator to round-off."""
     v, f = sheet(7, 1.0)
-    rng = np.random.default_rng(3)
-    v0 = 0.3 * rng.standard_normal(v.shape)
-    runs = []
+    li, be = _linearly_implicit_and_backward_euler(v, f, lambda: build_shell_energy(v, f, SOFT, membrane="NONE"), 3)
+    assert np.abs(li.x - be.x).max() <= 1e-9 * np.abs(be.x).max()
+
+
+def _linearly_implicit_and_backward_euler(v, f, make_energy, seed):
+    """Twenty steps of a free, weightless sheet with random initial velocities under ``make_energy()``: the
+    linearly implicit and the converged BACKWARD_EULER simulations."""
+    v0 = 0.3 * np.random.default_rng(seed).standard_normal(v.shape)
+    sims = []
     for integrator, extra in ((LI, {}), ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
-        energy = build_shell_energy(v, f, SOFT, membrane="NONE")
-        sim = ShellSimulation(v, f, material=SOFT, energy=energy, initial_velocities=v0, gravity=(0, 0, 0),
+        sim = ShellSimulation(v, f, material=SOFT, energy=make_energy(), initial_velocities=v0, gravity=(0, 0, 0),
                               integrator=integrator, frame_dt=0.02, substeps=1, **extra)
         for _ in range(20):
             sim.step()
-        runs.append(sim.x.copy())
-    assert np.abs(runs[0] - runs[1]).max() <= 1e-9 * np.abs(runs[1]).max()
+        sims.append(sim)
+    return sims
 
 
 class _TetherEnergy:
@@ -82,23 +87,17 @@ def test_a_term_coupling_vertices_outside_the_mesh_stencils_widens_the_pattern()
     pattern and the Cholesky analysis grow once to hold it, and the step is still exactly backward Euler
     (linear forces: the converged BACKWARD_EULER integrator, to round-off)."""
     v, f = sheet(7, 1.0)
-    rng = np.random.default_rng(4)
-    v0 = 0.3 * rng.standard_normal(v.shape)
-    runs = []
-    for integrator, extra in ((LI, {}), ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
-        plate = build_shell_energy(v, f, SOFT, membrane="NONE")
-        energy = ShellEnergy([*plate.terms, _TetherEnergy(len(v), 0, len(v) - 1, 50.0)])
-        sim = ShellSimulation(v, f, material=SOFT, energy=energy, initial_velocities=v0, gravity=(0, 0, 0),
-                              integrator=integrator, frame_dt=0.02, substeps=1, **extra)
-        for _ in range(20):
-            sim.step()
-        runs.append(sim.x.copy())
-        if integrator == LI:
-            assert sim.linear_stepper.pattern_setups == 2  # the mesh's pattern, then the union with the tether
-            assert sim.linear_stepper.cholesky.analyses == 1
-            assert sim.linear_stepper.blocks.block_index(np.array([len(v) - 1]), np.array([0]))[0] >= 0
-    assert np.abs(runs[0] - runs[1]).max() <= 1e-9 * np.abs(runs[1]).max()
-    assert np.linalg.norm(runs[0][0] - runs[0][-1]) < np.linalg.norm(v[0] - v[-1])  # the tether pulled
+
+    def tethered():
+        return ShellEnergy([*build_shell_energy(v, f, SOFT, membrane="NONE").terms,
+                            _TetherEnergy(len(v), 0, len(v) - 1, 50.0)])
+
+    li, be = _linearly_implicit_and_backward_euler(v, f, tethered, 4)
+    assert li.linear_stepper.pattern_setups == 2  # the mesh's pattern, then the union with the tether
+    assert li.linear_stepper.cholesky.analyses == 1
+    assert li.linear_stepper.blocks.block_index(np.array([len(v) - 1]), np.array([0]))[0] >= 0
+    assert np.abs(li.x - be.x).max() <= 1e-9 * np.abs(be.x).max()
+    assert np.linalg.norm(li.x[0] - li.x[-1]) < np.linalg.norm(v[0] - v[-1])  # the tether pulled
 
 
 def test_momentum_conserved_and_energy_dissipated():
