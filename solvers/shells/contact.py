@@ -900,9 +900,6 @@ def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sh
     d1 = point_triangle_distance(guess[idx[vi]], col.a[ti], col.b[ti], col.c[ti])[0]
     d_hat_pair = clearance * (1.0 + band_fraction) + band_floor
     slack = np.minimum(d0, d1) - d_hat_pair
-    order = np.lexsort((d0, vi))
-    first = np.concatenate([[True], vi[order][1:] != vi[order][:-1]])
-    best = order[first]                               # nearest candidate per vertex at the start
     travel = travel[front]
     keep_v = np.zeros(len(idx), bool)
     np.logical_or.at(keep_v, vi, slack <= travel)
