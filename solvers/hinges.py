@@ -422,25 +422,46 @@ def nested_dissection_order(pairs: tuple[np.ndarray, np.ndarray], positions: np.
 
 
 class SymmetricFactor:
-    """A one-time LU factorisation of a symmetric positive definite sparse matrix, for repeated solves.
+    """A one-time factorisation of a symmetric positive definite sparse matrix, for repeated solves.
 
-    scipy has no sparse Cholesky, so this is SuperLU (``splu``) in symmetric
-    mode with diagonal pivots and the matrix's own order (``permc_spec=
-    'NATURAL'``): give it a matrix already permuted by
-    :func:`nested_dissection_order`. ``solve(b)`` takes ``(k,)`` or ``(k, 3)``.
+    SuperLU (``splu``) in symmetric mode with diagonal pivots and the matrix's own order
+    (``permc_spec='NATURAL'``): give it a matrix already permuted by :func:`nested_dissection_order`. With
+    ``prefer_cholmod``, CHOLMOD (:class:`solvers.sparse_cholesky.SparseCholesky`, from the bundled cvxopt
+    wheel) where it is shipped and the matrix is positive definite (else SuperLU as above). Measured: the
+    100k-face Willmore fairing operator 2.6 → 1.4 s with CHOLMOD (one factorisation dominates); the bunny
+    smoke 0.053–0.057 → 0.065–0.078 s per frame (many small solves dominate, and cvxopt's solve call costs
+    more than SuperLU's), so the fluid keeps SuperLU. ``solve(b)`` takes ``(k,)`` or ``(k, 3)``;
+    ``backend`` says which one factorised it.
     """
 
-    def __init__(self, matrix: sp.spmatrix):
+    def __init__(self, matrix: sp.spmatrix, prefer_cholmod: bool = False):
         import scipy.sparse.linalg as spla
 
+        from .sparse_cholesky import NotPositiveDefiniteError, SparseCholesky, default_backend
+
         self.shape = matrix.shape
-        self._lu = spla.splu(sp.csc_matrix(matrix), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                             options={"SymmetricMode": True})
+        self._lu = None
+        self._chol = None
+        if prefer_cholmod and default_backend() == "CHOLMOD":
+            try:
+                self._chol = SparseCholesky().factor(sp.csc_matrix(matrix))
+            except NotPositiveDefiniteError:
+                self._chol = None
+        if self._chol is None:
+            self._lu = spla.splu(sp.csc_matrix(matrix), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                 options={"SymmetricMode": True})
+        self.backend = "CHOLMOD" if self._chol is not None else "SUPERLU"
 
     @property
     def nnz(self) -> int:
-        """Non-zeros of the two triangular factors (a measure of fill)."""
+        """Non-zeros of the two triangular factors (a measure of fill; SuperLU only — CHOLMOD orders the
+        matrix itself)."""
+        if self._lu is None:
+            raise AttributeError("nnz is SuperLU's fill; this matrix was factorised by CHOLMOD")
         return int(self._lu.L.nnz + self._lu.U.nnz)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        return self._lu.solve(np.ascontiguousarray(rhs, dtype=float))
+        rhs = np.ascontiguousarray(rhs, dtype=float)
+        if self._chol is not None:
+            return self._chol.solve(rhs)
+        return self._lu.solve(rhs)

@@ -22,9 +22,9 @@ the constant isometric-bending matrix ``Q̄`` of the rest state (ch. 5 §5,
 acting on each coordinate), factorised once, and whose right-hand side is the
 full nonlinear gradient (App. C). One Newton iteration per step by default
 (the course's "semi-implicit" choice): ``Δ = −h (I + h Q̄)⁻¹ ∇E(x_k)``.
-The factorisation is SuperLU on a nested-dissection order
-(:func:`solvers.hinges.nested_dissection_order`; scipy ships no sparse
-Cholesky).
+The factorisation is CHOLMOD's sparse Cholesky where the extension ships it
+(:class:`solvers.hinges.SymmetricFactor`), else SuperLU on a nested-dissection
+order (:func:`solvers.hinges.nested_dissection_order`).
 
 On top of the course's scheme, for robustness at large steps:
 
@@ -668,7 +668,7 @@ class WillmoreFairing:
         if len(f) < self.n_vertices:
             q = q[f][:, f]
         system = sp.identity(len(f), format="csc") + self.h * q
-        self._factor = hg.SymmetricFactor(system)
+        self._factor = hg.SymmetricFactor(system, prefer_cholmod=True)
         self._metric_lengths = geo.edge_lengths(x, self._edges) if self._edges is not None else None
         self._steps_since_factor = 0
         self.factorizations += 1

@@ -13,6 +13,8 @@ from mesh_factory import grid_disk, icosphere, random_rotation
 from solvers import curvature
 from solvers import geometry as geo
 from solvers import hinges as hg
+from solvers import sparse_cholesky
+from solvers.sparse_cholesky import available_backends
 
 
 def _noisy_sphere(level=1, amp=0.1, seed=1):
@@ -222,20 +224,42 @@ def test_q_matrix_is_symmetric_psd_with_affine_kernel_on_a_plate():
         assert np.abs(q @ u).max() < 1e-10 * np.abs(dense).max()
 
 
-def test_nested_dissection_factor_solves_and_reduces_fill():
+@pytest.mark.parametrize("backend", available_backends())
+def test_nested_dissection_factor_solves_and_reduces_fill(backend, monkeypatch):
+    """SuperLU (the fallback where cvxopt is not shipped) factorises in the given order: nested dissection
+    cuts its fill; CHOLMOD orders the matrix itself. Either solves exactly."""
+    monkeypatch.setattr(sparse_cholesky, "default_backend", lambda: backend)
     v, f = icosphere(3)
     h = _hinges(v, f)
     q = _q_matrix(v, f, h)
     system = (sp.identity(len(v)) + 0.02 * q).tocsc()
     order = hg.nested_dissection_order(hg.stencil_pairs(h), v, leaf_size=16)
     assert np.array_equal(np.sort(order), np.arange(len(v)))
-    factor = hg.SymmetricFactor(system[order][:, order])
-    natural = hg.SymmetricFactor(system)
-    assert factor.nnz < 0.6 * natural.nnz
+    factor = hg.SymmetricFactor(system[order][:, order], prefer_cholmod=True)
+    assert factor.backend == backend
+    if backend == "SUPERLU":
+        natural = hg.SymmetricFactor(system)
+        assert factor.nnz < 0.6 * natural.nnz
     b = np.random.default_rng(0).standard_normal((len(v), 3))
     x = np.empty_like(b)
     x[order] = factor.solve(b[order])
     assert np.allclose(x, spla.spsolve(system, b), atol=1e-10)
+
+
+def test_symmetric_factor_of_a_matrix_that_is_not_positive_definite_falls_back_to_superlu():
+    """A symmetric matrix that is not positive definite is refused by CHOLMOD and factorised by SuperLU, which
+    solves it; a barely positive definite one goes to CHOLMOD where it is shipped."""
+    v, f = icosphere(2)
+    h = _hinges(v, f)
+    q = _q_matrix(v, f, h)
+    shifted = (sp.identity(len(v)) * 1e-9 + q).tocsc()  # positive definite, barely
+    assert hg.SymmetricFactor(shifted, prefer_cholmod=True).backend == available_backends()[0]
+    assert hg.SymmetricFactor(shifted).backend == "SUPERLU"  # only on request (the fluid keeps SuperLU)
+    indefinite = (q - sp.identity(len(v)) * 1e-3).tocsc()
+    factor = hg.SymmetricFactor(indefinite, prefer_cholmod=True)
+    assert factor.backend == "SUPERLU"
+    b = indefinite @ np.random.default_rng(1).standard_normal(len(v))
+    assert np.allclose(indefinite @ factor.solve(b), b, atol=1e-8)
     # on a closed mesh the stencil graph is exactly the sparsity of Q̄
     i, j = hg.stencil_pairs(h)
     pattern = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=q.shape)
