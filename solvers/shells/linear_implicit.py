@@ -85,8 +85,8 @@ def psd_stiffness(energy, x) -> sp.csr_matrix:
 class LinearlyImplicitStepper:
     """One linearly implicit backward Euler substep of a :class:`.simulation.ShellSimulation` (module docstring).
 
-    Keeps between substeps only the analysed sparse Cholesky (:meth:`_factor_solve`) and the contacts to
-    release (module docstring).
+    Keeps between substeps the vertex-block pattern and its analysed sparse Cholesky (:meth:`_setup`) and
+    the contacts to release (module docstring).
     """
 
     def __init__(self, sim):
@@ -239,7 +239,8 @@ class LinearlyImplicitStepper:
                 - np.einsum("ij,ij->i", cvel[stick], normal[stick])[:, None] * normal[stick]
         constrained = pins if contact is None else np.union1d(pins, contact[0])
         system = P.filtered(A, filt, constrained)
-        rhs = np.einsum("nij,nj->ni", filt, b - P.matvec(A, z)) + z
+        A_matrix = P.matrix(A)  # built once for both products with A
+        rhs = np.einsum("nij,nj->ni", filt, b - (A_matrix @ z.ravel()).reshape(n, 3)) + z
         dv = self.cholesky.factor_values(P.lower_values(system)).solve(rhs.ravel())
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
@@ -248,7 +249,7 @@ class LinearlyImplicitStepper:
         if contact is not None:
             ids, target, normal, cvel, mu = contact
             n_contacts = len(ids)
-            reaction = (P.matvec(A, dv) - b)[ids]  # the constraint impulse N·s on each contact vertex
+            reaction = (A_matrix @ dv).reshape(n, 3)[ids] - b[ids]  # the constraint impulse N·s on each contact vertex
             impulse = np.einsum("ij,ij->i", reaction, normal)
             self._released = ids[impulse < 0.0]
             budget = mu * np.maximum(impulse, 0.0)
