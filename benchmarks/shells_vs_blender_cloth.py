@@ -28,7 +28,15 @@ on stiff cotton its Newton loop costs 25–60× more) — then ``sim.step()`` pe
 frame, wall time per frame (writing shape keys excluded; Blender's time
 excludes drawing too). The JSON's ``integrator`` says which one ran. ``converged_deviation``: max vertex distance at the last frame between
 this run and a run with 4× the substeps, over the sheet size (1 m); the
-issue's bar is ≤ 0.01.
+issue's bar is ≤ 0.01. ``perturbation_deviation``: the same measure between this
+run and one whose initial vertices were moved by 1e-7 m at random (the same
+substeps) — how far the scene itself amplifies a difference far below any
+integrator's error by the last frame. Where it is above 0.01, any integration
+error above 1e-7 m grows at least as far, so no practical substep count makes
+the 4×-substep comparison agree within 1 % (measured at 2 substeps: a
+1,600-vertex cotton flag 0.035 and drape 0.24 — the flag's sheet buckles into
+mesh-scale wrinkles where gravity compresses it, the drape's contacts are
+caught a substep apart).
 
 Prints one JSON object as the last line.
 """
@@ -54,6 +62,7 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 SIZE = 1.0  # sheet side, m
+PERTURBATION = 1e-7  # m, the initial-state perturbation of ``perturbation_deviation``
 
 
 def grid(n, plane):
@@ -138,12 +147,18 @@ def time_blender(scene, obj, frames):
     return 1000.0 * elapsed / (frames - 1), co.reshape(-1, 3)
 
 
-def time_ours(shells_op, obj, frames, substeps):
+def time_ours(shells_op, obj, frames, substeps, perturbation=0.0):
     obj.ddg_shell.substeps = substeps
     t_setup = time.perf_counter()
     setup = shells_op.build_simulation(bpy.context, obj)
     t_setup = time.perf_counter() - t_setup
     sim = setup.sim
+    if perturbation:
+        # every free vertex moved by a random vector of about `perturbation` m (the same seed each run)
+        free = np.ones(sim.n, bool)
+        free[sim.pinned_index] = False
+        noise = np.random.default_rng(7).standard_normal((sim.n, 3)) / np.sqrt(3.0)
+        sim.x = sim.x + perturbation * noise * free[:, None]
     t0 = time.perf_counter()
     x = None
     for _ in range(frames - 1):
@@ -183,6 +198,8 @@ def main():
     ours_ms, x, setup_s, stats = time_ours(shells_op, objs["DDGShell"], args.frames, substeps)
     _, x_fine, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, 4 * substeps)
     deviation = float(np.linalg.norm(x - x_fine, axis=1).max() / SIZE)
+    _, x_perturbed, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, substeps, PERTURBATION)
+    perturbation_deviation = float(np.linalg.norm(x - x_perturbed, axis=1).max() / SIZE)
     result = {
         "verts": args.grid * args.grid,
         "scene": args.scene,
@@ -191,6 +208,7 @@ def main():
         "blender_ms_per_frame": None if blender_ms is None else round(blender_ms, 2),
         "substeps": substeps,
         "converged_deviation": round(deviation, 5),
+        "perturbation_deviation": round(perturbation_deviation, 5),
         "ours_setup_s": round(setup_s, 3),
         "blender_version": bpy.app.version_string,
         "blender_cloth_quality": cloth.settings.quality,

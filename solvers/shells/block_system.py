@@ -169,10 +169,12 @@ class VertexBlockPattern:
         """``A x`` ``(n, 3)`` for ``x`` ``(n, 3)`` (the upper triangle as the transpose of the lower blocks)."""
         return (self.matrix(blocks) @ np.asarray(x, float).reshape(-1)).reshape(self.n, 3)
 
-    def filtered(self, blocks: np.ndarray, filters: np.ndarray, constrained: np.ndarray) -> np.ndarray:
+    def filtered(self, blocks: np.ndarray, filters: np.ndarray, constrained: np.ndarray,
+                 in_place: bool = False) -> np.ndarray:
         """``S A S + (I − S)`` as blocks, ``S`` block diagonal with ``filters`` ``(n, 3, 3)`` (symmetric
-        projections; ``I₃`` outside ``constrained``, the ``(c,)`` vertices a constraint acts on)."""
-        out = blocks.copy()
+        projections; ``I₃`` outside ``constrained``, the ``(c,)`` vertices a constraint acts on); written
+        over ``blocks`` with ``in_place``."""
+        out = blocks if in_place else blocks.copy()
         if len(constrained) == 0:
             return out
         hit = np.zeros(self.n, bool)

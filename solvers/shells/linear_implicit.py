@@ -15,6 +15,10 @@ clamped (:func:`.integrators.spring_gauss_newton_hessian`), the cubic-shell / pl
 hinge-damping Jacobian. It costs one sparse factorisation per substep and no Newton loop, so a stiff
 membrane (cotton: ``h²k/m ~ 10⁶``) and large rotations cost nothing extra; it is first-order accurate
 and numerically damped (more substeps: less damping). Not energy-conserving: Newmark stays the default.
+The linear system is solved by conjugate gradients preconditioned with the Cholesky factor of its edge
+(1-ring) blocks, the hinges' wing-tip couplings lumped onto the diagonal
+(:meth:`LinearlyImplicitStepper._solve`): that factor costs 3–4× less than the whole pattern's, and two
+to six iterations reach the default tolerance (``linear_tolerance``, 1e-5 of ``Δv``).
 
 Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here with a direct solver:
 ``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
@@ -39,13 +43,35 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..hinges import hinge_stencils
-from ..sparse_cholesky import SparseCholesky
+from ..sparse_cholesky import NotPositiveDefiniteError, SparseCholesky
 from .block_system import VertexBlockPattern
 from .contact import ground_contacts
 from .forces import _stencil_matrix
 from .integrators import _is_spring_term, spring_gauss_newton_blocks, spring_gauss_newton_hessian
 
 __all__ = ["LinearlyImplicitStepper", "psd_stiffness"]
+
+
+def largest_singular_values(blocks: np.ndarray) -> np.ndarray:
+    """``σ_max`` ``(k,)`` of each ``(k, 3, 3)`` block, from above within 1e-7 relative: the square root of the
+    largest eigenvalue of ``G = BᵀB`` in closed form (the trigonometric solution of the symmetric 3 × 3
+    characteristic cubic), elementwise — 2 ms for 18K blocks where LAPACK's batched SVD takes 40 ms."""
+    b = np.asarray(blocks, float).reshape(-1, 9).T  # b[3 r + c] = B[:, r, c]
+    c0, c1, c2 = b[[0, 3, 6]], b[[1, 4, 7]], b[[2, 5, 8]]  # the columns of each B
+    g00, g11, g22 = (c0 * c0).sum(0), (c1 * c1).sum(0), (c2 * c2).sum(0)
+    g01, g02, g12 = (c0 * c1).sum(0), (c0 * c2).sum(0), (c1 * c2).sum(0)
+    q = (g00 + g11 + g22) / 3.0
+    a, d, f = g00 - q, g11 - q, g22 - q
+    off = g01 * g01 + g02 * g02 + g12 * g12
+    p = np.sqrt((a * a + d * d + f * f + 2.0 * off) / 6.0)
+    tiny = p <= 1e-150 * np.maximum(q, 1e-300)
+    ps = np.where(tiny, 1.0, p)
+    det = a * (d * f - g12 * g12) - g01 * (g01 * f - g12 * g02) + g02 * (g01 * g12 - d * g02)
+    r = np.clip(det / (2.0 * ps ** 3), -1.0, 1.0)
+    # + 1e-7 p: arccos near ±1 (a double eigenvalue) loses √ε of the spread p — an upper bound, exact
+    # for multiples of a rotation (p = 0: the hinges' h² q̄ I₃)
+    top = np.where(tiny, q, q + 2.0 * p * np.cos(np.arccos(r) / 3.0) + 1e-7 * p)
+    return np.sqrt(np.maximum(top, 0.0))
 
 
 class _PatternChanged(Exception):
@@ -96,6 +122,10 @@ class LinearlyImplicitStepper:
         self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
         self.cholesky = None  # SparseCholesky analysed on it
         self.pattern_setups = 0  # 1, or more if a term coupled vertices outside the pattern (it widens)
+        self.narrow = None  # VertexBlockPattern of the faces' edges alone (the preconditioner's)
+        self._wide_cholesky = None  # SparseCholesky on :attr:`blocks`, for a system PCG does not solve
+        self.use_pcg = True  # False after repeated PCG failures: every later system is factorised whole
+        self.pcg_failures = 0
 
     def _setup(self, x0) -> None:
         """The vertex-block pattern (every pair of vertices sharing a face or a hinge stencil: all that
@@ -118,35 +148,47 @@ class LinearlyImplicitStepper:
         h = sim.dt
         self.blocks = pattern
         self.pattern_setups += 1
-        self.cholesky = SparseCholesky(pattern.lower_matrix_pattern(), block_size=3)
+        f = sim.faces
+        narrow = VertexBlockPattern((f[:, [0, 1, 2]].ravel(), f[:, [1, 2, 0]].ravel()), sim.n)
+        index = pattern.block_index(narrow.bi, narrow.bj)
+        if np.any(index < 0):
+            raise RuntimeError("the edge pattern is not inside the block pattern")
+        dropped = np.setdiff1d(np.arange(pattern.nb), index)
+        self._wide_cholesky = None
+        if len(dropped) == 0:
+            narrow, index = pattern, np.arange(pattern.nb)
+        self.narrow, self._narrow_index, self._dropped = narrow, index, dropped
+        self.cholesky = SparseCholesky(narrow.lower_matrix_pattern(), block_size=3)
         rows, cols = self.cholesky.lower_keys()
-        if not (np.array_equal(rows, pattern.lower_rows) and np.array_equal(cols, pattern.lower_cols)):
+        if not (np.array_equal(rows, narrow.lower_rows) and np.array_equal(cols, narrow.lower_cols)):
             raise RuntimeError("the sparse Cholesky pattern differs from the block pattern")
         const_K = np.zeros((pattern.nb, 3, 3))
         for t in getattr(sim.energy, "terms", [sim.energy]):
             if hasattr(t, "plate_q") and not _is_spring_term(t):
                 const_K += pattern.from_sparse(t.rest_hessian())
-        self._constant_K = const_K
-        self._mass_blocks = np.zeros((pattern.nb, 3, 3))
-        pattern.add_diagonal(self._mass_blocks, sim.masses * (1.0 + h * sim.air_damping))
+        # the constant part of M (1 + h c_air) + h² K
+        self._constant_A = (h * h) * const_K
+        pattern.add_diagonal(self._constant_A, sim.masses * (1.0 + h * sim.air_damping))
 
-    def _stiffness_blocks(self, x0) -> np.ndarray:
-        """``K`` of :func:`psd_stiffness` at ``x0`` as blocks ``(nb, 3, 3)`` of :attr:`blocks`."""
+    def _system_blocks(self, x0) -> np.ndarray:
+        """``M (1 + h c_air) + h² K`` with ``K`` of :func:`psd_stiffness` at ``x0``, as blocks ``(nb, 3, 3)`` of
+        :attr:`blocks`."""
         P = self.blocks
-        K = self._constant_K.copy()
+        h2 = self.sim.dt ** 2
+        A = self._constant_A.copy()
         for t in getattr(self.sim.energy, "terms", [self.sim.energy]):
             if _is_spring_term(t):
-                P.add_springs(K, *spring_gauss_newton_blocks(t, x0))
+                P.add_springs(A, *spring_gauss_newton_blocks(t, x0), scale=h2)
             elif hasattr(t, "rest_weights") and hasattr(t, "hinge_angle_gradients"):
                 _, g, ids = t.hinge_angle_gradients(x0)
                 gflat = g.reshape(len(g), 12)
                 weights = 2.0 * np.asarray(t.rest_weights, float)
-                P.add_elements(K, ids, weights[:, None, None] * gflat[:, :, None] * gflat[:, None, :])
+                P.add_elements(A, ids, weights[:, None, None] * gflat[:, :, None] * gflat[:, None, :], scale=h2)
             elif hasattr(t, "plate_q"):
-                continue  # constant, in _constant_K
+                continue  # constant, in _constant_A
             else:
-                K += self._from_sparse(t.hessian(x0))
-        return K
+                A += h2 * self._from_sparse(t.hessian(x0))
+        return A
 
     def _from_sparse(self, M) -> np.ndarray:
         """Blocks of a term's own sparse Hessian; a term that couples vertices outside the pattern widens it
@@ -158,6 +200,80 @@ class LinearlyImplicitStepper:
             coo = sp.coo_matrix(M)
             self._set_pattern(VertexBlockPattern((np.r_[old.bi, coo.row // 3], np.r_[old.bj, coo.col // 3]), old.n))
             raise _PatternChanged from None
+
+    def _solve(self, system: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """``system⁻¹ rhs`` ``(3n,)`` for the filtered system's blocks ``(nb, 3, 3)`` on :attr:`blocks`.
+
+        Conjugate gradients preconditioned by the sparse Cholesky factor of the system's edge blocks (the
+        1-ring pattern), each dropped block ``B_ij`` — the hinges' wing-tip couplings, ``h² q̄_ij I₃`` with
+        ``q̄_ij ≥ 0`` for cubic shells — lumped onto both diagonals as ``σ_max(B_ij) I₃``. That keeps the
+        preconditioner ``≥`` the system (each lumped pair adds ``[[σI, −B], [−Bᵀ, σI]] ⪰ 0``) and, for
+        ``B = q̄ I₃``, exact on translations (free fall is solved in one application). Stops when the
+        preconditioned residual ``‖P⁻¹ r‖ ≤ linear_tolerance · ‖Δv‖`` (an estimate of the relative error of
+        ``Δv``: measured to track it within 1.5× on cotton and paper). Falls back to the factor of the
+        whole pattern when PCG does not get there in ``linear_max_iterations`` (and for good after three
+        such substeps). The edge pattern's factor costs 3–4× less than the whole one (6,400 vertices:
+        25 vs 80 ms) and takes two PCG iterations on cotton, four to six on paper.
+        """
+        P = self.blocks
+        if len(self._dropped) == 0 or not self.use_pcg:
+            return self._direct(system, rhs)
+        try:
+            factor = self.cholesky.factor_values(self.narrow.lower_values(self.preconditioner_blocks(system)))
+        except NotPositiveDefiniteError:
+            return self._pcg_failed(system, rhs)
+        A = P.matrix(system)
+        tol = self.sim.linear_tolerance
+        x = np.zeros_like(rhs)
+        r = rhs.copy()
+        z = factor.solve(r)
+        p = z.copy()
+        rz = r @ z
+        iterations = 0
+        while rz > 0.0:  # (0 only for a zero right-hand side)
+            if iterations == self.sim.linear_max_iterations:
+                return self._pcg_failed(system, rhs)
+            iterations += 1
+            Ap = A @ p
+            alpha = rz / (p @ Ap)
+            x += alpha * p
+            r -= alpha * Ap
+            z = factor.solve(r)
+            if np.linalg.norm(z) <= tol * np.linalg.norm(x):
+                break
+            rz_new = r @ z
+            p = z + (rz_new / rz) * p
+            rz = rz_new
+        self.sim.stats["linear_iterations"] += iterations
+        return x
+
+    def preconditioner_blocks(self, system: np.ndarray) -> np.ndarray:
+        """The preconditioner of :meth:`_solve` as blocks ``(nb', 3, 3)`` of :attr:`narrow`: the edge blocks of
+        ``system`` ``(nb, 3, 3)`` (on :attr:`blocks`), each dropped block lumped onto both diagonals as
+        ``σ_max(B_ij) I₃``."""
+        P = self.blocks
+        pre = system[self._narrow_index]
+        lumped = largest_singular_values(system[self._dropped])
+        per_vertex = (np.bincount(P.bi[self._dropped], lumped, P.n)
+                      + np.bincount(P.bj[self._dropped], lumped, P.n))
+        self.narrow.add_diagonal(pre, per_vertex)
+        return pre
+
+    def _pcg_failed(self, system: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        self.sim.stats["linear_direct_fallbacks"] += 1
+        self.pcg_failures += 1
+        if self.pcg_failures >= 3:
+            self.use_pcg = False
+        return self._direct(system, rhs)
+
+    def _direct(self, system: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """``system⁻¹ rhs`` by the sparse Cholesky factor of the whole pattern (analysed on first use)."""
+        P = self.blocks
+        if P is self.narrow:
+            return self.cholesky.factor_values(P.lower_values(system)).solve(rhs)
+        if self._wide_cholesky is None:
+            self._wide_cholesky = SparseCholesky(P.lower_matrix_pattern(), block_size=3)
+        return self._wide_cholesky.factor_values(P.lower_values(system)).solve(rhs)
 
     def _contacts(self, x0, guess, h):
         """Merged ground + collider contacts of the guess: ``(ids, targets, normals, collider velocities, μ)``.
@@ -201,17 +317,19 @@ class LinearlyImplicitStepper:
             self._setup(x0)
         while True:
             try:
-                K = self._stiffness_blocks(x0)
+                A = self._system_blocks(x0)
                 break
             except _PatternChanged:
                 continue
         P = self.blocks
-        A = self._mass_blocks + (h * h) * K
+        A_matrix = P.matrix(A)  # the one CSR matrix of A: h²K v₀ = A v₀ − M(1 + h c_air) v₀, A z, A Δv
+        h2_K_v0 = (A_matrix @ v0.ravel()).reshape(n, 3) - (m * (1.0 + h * sim.air_damping))[:, None] * v0
         if sim.bending is not None and sim.bending_damping > 0:
             _, g, ids = sim.bending.hinge_angle_gradients(x0)
             gflat = g.reshape(len(g), 12)
             P.add_elements(A, ids, sim.bending_damping * gflat[:, :, None] * gflat[:, None, :], scale=h)
-        b = h * (f - h * P.matvec(K, v0))
+            A_matrix = P.matrix(A)
+        b = h * f - h2_K_v0
         filt = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
         z = np.zeros((n, 3))
         pins = sim.pinned_index
@@ -238,10 +356,12 @@ class LinearlyImplicitStepper:
             z[ids[stick]] = cvel[stick] + vn[stick, None] * normal[stick] - v0[ids[stick]] \
                 - np.einsum("ij,ij->i", cvel[stick], normal[stick])[:, None] * normal[stick]
         constrained = pins if contact is None else np.union1d(pins, contact[0])
-        system = P.filtered(A, filt, constrained)
-        A_matrix = P.matrix(A)  # built once for both products with A
+        system = P.filtered(A, filt, constrained, in_place=True)  # (A itself is done with: A_matrix holds it)
         rhs = np.einsum("nij,nj->ni", filt, b - (A_matrix @ z.ravel()).reshape(n, 3)) + z
-        dv = self.cholesky.factor_values(P.lower_values(system)).solve(rhs.ravel())
+        # the prescribed components exactly ((I − S) y = z holds for the exact solution), whatever the
+        # iterative solve's tolerance
+        dv = self._solve(system, rhs.ravel()).reshape(n, 3)
+        dv = (np.einsum("nij,nj->ni", filt, dv) + z).ravel()
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
         v1 = v0 + dv.reshape(n, 3)

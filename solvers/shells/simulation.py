@@ -172,6 +172,10 @@ class ShellSimulation:
     frame_dt : s per frame; ``substeps`` inner steps per frame.
     newton_tol : Newton stops when ``max|Δx| ≤ newton_tol × L`` (``L`` the rest bounding-box diagonal).
     max_newton : iterations per step.
+    linear_tolerance, linear_max_iterations : Linearly Implicit's linear solve (conjugate gradients on the
+        edge-pattern factor, :meth:`.linear_implicit.LinearlyImplicitStepper._solve`) stops when its error
+        estimate is ``≤ linear_tolerance`` of ``Δv`` (relative), or after ``linear_max_iterations`` and then
+        solves directly.
     stall_ratio : the constant-Jacobian iteration refactorises when ``‖G_k‖ > stall_ratio ‖G_{k−1}‖``.
     energy : optional prebuilt energy (``.gradient``, ``.hessian``, ``.rest_hessian``, ``.energy``) used
         instead of ``build_shell_energy`` (tests, custom models).
@@ -189,7 +193,7 @@ class ShellSimulation:
                  plastic_yield_angle=None, plastic_rate=0.0, integrator="NEWMARK", jacobian="CONSTANT",
                  frame_dt=1.0 / 24.0, substeps=1, newton_tol=1e-8, max_newton=20, energy=None,
                  stall_ratio=0.9, implicit_contact=True, contact_stiffness=1.0e4, friction_velocity=4.0e-3,
-                 contact_max_newton=60):
+                 contact_max_newton=60, linear_tolerance=1e-5, linear_max_iterations=20):
         # --- mesh ---------------------------------------------------------------------------
         try:
             rest = np.array(rest_vertices, float)
@@ -255,6 +259,8 @@ class ShellSimulation:
         self.ground_height = None if ground_height is None else _number(ground_height, "ground_height")
         self.implicit_contact = bool(implicit_contact)
         self.contact_max_newton = int(_number(contact_max_newton, "contact_max_newton", 1))
+        self.linear_tolerance = _number(linear_tolerance, "linear_tolerance", 0.0)
+        self.linear_max_iterations = int(_number(linear_max_iterations, "linear_max_iterations", 0))
         self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
         self.contact_stiffness = _number(contact_stiffness, "contact_stiffness", 0.0, strictly=True)
         self.friction_velocity = _number(friction_velocity, "friction_velocity", 0.0, strictly=True)
@@ -325,7 +331,8 @@ class ShellSimulation:
         self.stats = {"steps": 0, "frames": 0, "newton_iterations": 0, "max_newton_iterations": 0,
                       "jacobian_refactorisations": 0, "unconverged_steps": 0, "collisions_resolved": 0,
                       "ground_contacts": 0, "self_collisions_resolved": 0, "plastic_hinges": 0,
-                      "contacts_in_solve": 0, "contact_fallbacks": 0, "backward_euler_steps": 0}
+                      "contacts_in_solve": 0, "contact_fallbacks": 0, "backward_euler_steps": 0,
+                      "linear_iterations": 0, "linear_direct_fallbacks": 0}
         rest_damping = None
         if self.bending is not None and self.bending_damping > 0:
             _, g, ids = self.bending.hinge_angle_gradients(rest)

@@ -69,7 +69,8 @@ def test_springs_add_as_their_six_by_six_elements(hinge_system):
 
 
 def test_filter_equals_the_sparse_product(hinge_system):
-    """Pinned vertices (S = 0), contact normals (S = I − nnᵀ) and the rest (S = I)."""
+    """Pinned vertices (S = 0), contact normals (S = I − nnᵀ) and the rest (S = I); the same written over the
+    input blocks (``in_place``)."""
     pattern, blocks, M, rng = hinge_system
     n = pattern.n
     filters = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
@@ -84,6 +85,9 @@ def test_filter_equals_the_sparse_product(hinge_system):
     got = pattern.matrix(pattern.filtered(blocks, filters, np.r_[pins, contact]))
     assert abs(got - expected).max() <= 1e-13 * abs(M).max()
     assert np.array_equal(pattern.filtered(blocks, filters, np.zeros(0, np.int64)), blocks)
+    overwritten = blocks.copy()
+    same = pattern.filtered(overwritten, filters, np.r_[pins, contact], in_place=True)
+    assert same is overwritten and np.array_equal(pattern.matrix(same).toarray(), got.toarray())
 
 
 def test_entries_outside_the_pattern_are_refused(hinge_system):

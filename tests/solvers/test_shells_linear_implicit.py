@@ -11,7 +11,7 @@ from mesh_factory import icosphere, inclined_plane, sheet
 from solvers import sparse_cholesky
 from solvers.shells import MATERIAL_PRESETS, ShellColliders, ShellMaterial, build_shell_energy
 from solvers.shells.materials import ShellEnergy
-from solvers.shells.linear_implicit import psd_stiffness
+from solvers.shells.linear_implicit import largest_singular_values, psd_stiffness
 from solvers.shells.simulation import ShellSimulation, interpolate_track
 from solvers.shells.statics import static_solve
 from solvers.sparse_cholesky import available_backends
@@ -31,6 +31,8 @@ def test_free_fall_is_backward_euler_exactly():
     assert np.abs(x[:, :2] - v[:, :2]).max() <= 1e-12
     assert np.abs(sim.v[:, 2] + 9.81 * k * h).max() <= 1e-12 * 9.81
     assert sim.stats["newton_iterations"] == 48 and sim.stats["unconverged_steps"] == 0
+    # the lumped preconditioner is exact on translations: one PCG iteration per substep
+    assert sim.stats["linear_iterations"] == 48 and sim.stats["linear_direct_fallbacks"] == 0
 
 
 def test_with_linear_forces_it_is_backward_euler():
@@ -41,12 +43,99 @@ def test_with_linear_forces_it_is_backward_euler():
     assert np.abs(li.x - be.x).max() <= 1e-9 * np.abs(be.x).max()
 
 
+@pytest.mark.parametrize("scale", [1e-12, 1.0, 1e9])
+def test_largest_singular_values_in_closed_form(scale):
+    """``σ_max`` of 3 × 3 blocks bounds LAPACK's SVD from above within 1e-6 (random, zero, multiples of I₃ —
+    exactly —, rank one, repeated singular values) at extreme scales."""
+    rng = np.random.default_rng(2)
+    B = rng.standard_normal((200, 3, 3))
+    B[0] = 0.0
+    B[1] = 2.5 * np.eye(3)
+    B[2] = np.outer([1.0, 2.0, 3.0], [0.0, 1.0, -1.0])
+    B[3] = np.diag([1.0, 1.0, 0.5])
+    B[4] = np.diag([-3.0, 1.0, 3.0])
+    B *= scale
+    expected = np.linalg.norm(B, ord=2, axis=(1, 2))
+    got = largest_singular_values(B)
+    assert np.all(got >= expected * (1 - 1e-14)) and np.all(got <= expected * (1 + 1e-6))
+    assert got[0] == 0.0 and abs(got[1] - 2.5 * scale) <= 1e-15 * scale  # exact on multiples of I₃
+
+
+def _captured_system(material, n=10, frames=3, **kwargs):
+    """A cubic-shell sheet pinned along one edge and bent by gravity for ``frames``: its stepper and the last
+    filtered system (blocks on the stepper's pattern) with its right-hand side."""
+    v, f = sheet(n, 0.5, z=1.0)
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS[material], pinned=v[:, 0] < 1e-9, integrator=LI,
+                          frame_dt=1 / 24, substeps=2, **kwargs)
+    stepper = sim.linear_stepper
+    seen = []
+    solve = stepper._solve
+
+    def capture(system, rhs):
+        seen.append((system.copy(), rhs.copy()))
+        return solve(system, rhs)
+
+    stepper._solve = capture
+    for _ in range(frames):
+        sim.step()
+    return sim, stepper, *seen[-1]
+
+
+@pytest.mark.parametrize("material", ["COTTON", "PAPER"])
+def test_the_lumped_preconditioner_bounds_the_system_and_keeps_translations(material):
+    """The preconditioner (edge blocks, each hinge's wing-tip block ``B`` lumped as ``σ_max(B) I₃`` onto both
+    diagonals) is ``≥`` the system — so it is positive definite whenever the system is — and for cubic
+    shells (``B = h² q̄ I₃``, ``q̄ ≥ 0``) applies to a translation exactly as the system does."""
+    sim, stepper, system, _ = _captured_system(material)
+    A = stepper.blocks.matrix(system).toarray()
+    Pm = stepper.narrow.matrix(stepper.preconditioner_blocks(system)).toarray()
+    assert stepper.narrow.nb < stepper.blocks.nb
+    assert np.linalg.eigvalsh(Pm - A).min() >= -1e-12 * np.abs(A).max()
+    free = np.ones(sim.n, bool)
+    free[sim.pinned_index] = False
+    t = np.tile([0.3, -1.0, 0.7], sim.n)
+    rows = np.repeat(free, 3)
+    # rows of free vertices away from the pins (a pinned neighbour's filtered block is zero in both)
+    assert np.allclose((Pm @ t)[rows], (A @ t)[rows], rtol=0, atol=1e-12 * np.abs(A @ t).max())
+
+
+@pytest.mark.parametrize("material,iterations", [("COTTON", 6), ("PAPER", 12)])
+def test_pcg_solves_to_its_tolerance(material, iterations):
+    """The PCG solve of a captured system agrees with the direct factor of the whole pattern to its
+    tolerance (the preconditioned residual tracks the error; 5× margin), within a few iterations, and to
+    round-off at a tight tolerance."""
+    sim, stepper, system, rhs = _captured_system(material)
+    exact = stepper._direct(system, rhs)
+    for tol, bound in ((1e-5, 5e-5), (1e-12, 1e-10)):
+        sim.linear_tolerance = tol
+        before = sim.stats["linear_iterations"]
+        x = stepper._solve(system, rhs)
+        assert np.linalg.norm(x - exact) <= bound * np.linalg.norm(exact)
+        if tol == 1e-5:
+            assert 1 <= sim.stats["linear_iterations"] - before <= iterations
+    assert sim.stats["linear_direct_fallbacks"] == 0
+
+
+def test_pcg_falls_back_to_the_direct_solve():
+    """With no PCG iterations allowed, each substep is solved by the factor of the whole pattern; after three
+    such substeps PCG is no longer tried. The steps are those of the direct solve."""
+    runs = []
+    for limit in (0, 20):
+        sim, stepper, _, _ = _captured_system("PAPER", linear_max_iterations=limit, linear_tolerance=1e-11)
+        runs.append(sim)
+    direct, iterative = runs
+    assert direct.stats["linear_direct_fallbacks"] == 3 and not direct.linear_stepper.use_pcg
+    assert iterative.stats["linear_direct_fallbacks"] == 0 and iterative.linear_stepper.use_pcg
+    assert np.abs(direct.x - iterative.x).max() <= 1e-9  # m, on a 0.5 m sheet
+
+
 def _linearly_implicit_and_backward_euler(v, f, make_energy, seed):
     """Twenty steps of a free, weightless sheet with random initial velocities under ``make_energy()``: the
     linearly implicit and the converged BACKWARD_EULER simulations."""
     v0 = 0.3 * np.random.default_rng(seed).standard_normal(v.shape)
     sims = []
-    for integrator, extra in ((LI, {}), ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
+    # the linear solve to round-off (its default tolerance, 1e-6 of Δv, is tested on its own below)
+    for integrator, extra in ((LI, {"linear_tolerance": 1e-14}), ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
         sim = ShellSimulation(v, f, material=SOFT, energy=make_energy(), initial_velocities=v0, gravity=(0, 0, 0),
                               integrator=integrator, frame_dt=0.02, substeps=1, **extra)
         for _ in range(20):
@@ -209,14 +298,14 @@ def test_a_sheet_at_rest_on_a_frictionless_floor_starts_sliding_at_once():
                           air_damping=0.0, integrator=LI, frame_dt=1 / 24, substeps=2)
     for _ in range(4):
         sim.step()
-    assert np.abs(sim.x - v).max() < 1e-12  # at rest on the floor
+    assert np.abs(sim.x - v).max() < 1e-10  # at rest on the floor (in-plane: the linear solve's tolerance)
     start = sim.x.copy()
     sim.gravity = np.array([1.0, 0.0, -9.81])
     for _ in range(24):
         sim.step()
     k, h = 48, 1 / 48
     assert np.allclose(sim.x[:, 0] - start[:, 0], h * h * k * (k + 1) / 2, rtol=1e-9, atol=0)
-    assert np.abs(sim.x[:, 1:] - start[:, 1:]).max() < 1e-12
+    assert np.abs(sim.x[:, 1:] - start[:, 1:]).max() < 1e-10  # round-off of the iterative solve (cond ~ 10⁶)
 
 
 def _slope(angle, mu):
@@ -252,12 +341,12 @@ def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
 
 @pytest.mark.parametrize("backend", available_backends())
 def test_the_kept_analysis_is_that_of_the_unconstrained_system(backend, monkeypatch):
-    """The sparse Cholesky analysis (fill-reducing order, supernodes) is done once, on the first substep:
-    from M + h²K at a generic state, not from the constrained system — for a sheet lying on a floor that
-    holds only the in-plane blocks (the normal velocity is prescribed), whose pattern lacks bending's
-    2-ring couplings, and once friction holds every vertex, none at all. Measured on 33 × 24 paper, lifted
-    off such a floor by a bar (SuperLU): 3.4M L+U non-zeros (560 ms per factorisation) with the order of
-    the in-plane pattern, 0.44M (24 ms) with this one. A bent sheet's system then factorises without a new
+    """The sparse Cholesky analysis (fill-reducing order, supernodes) of the preconditioner's edge pattern is
+    done once, on the first substep: from the mesh's edges, not from the constrained system — for a sheet
+    lying on a floor that holds only the in-plane blocks (the normal velocity is prescribed), and once
+    friction holds every vertex, none at all. Measured on 33 × 24 paper, lifted off such a floor by a bar
+    (SuperLU): 3.4M L+U non-zeros (560 ms per factorisation) with the order of the in-plane pattern, 0.44M
+    (24 ms) with the unconstrained one. A bent sheet's preconditioner then factorises without a new
     analysis and solves exactly."""
     import scipy.sparse.linalg as spla
 
@@ -267,12 +356,15 @@ def test_the_kept_analysis_is_that_of_the_unconstrained_system(backend, monkeypa
                           collision_thickness=0.003, friction=0.5, integrator=LI, frame_dt=1 / 24, substeps=2)
     for _ in range(3):
         sim.step()
-    chol = sim.linear_stepper.cholesky
-    assert len(sim.linear_stepper._sticking) == len(v)  # all held: the constrained system is the identity
+    stepper = sim.linear_stepper
+    chol = stepper.cholesky
+    assert len(stepper._sticking) == len(v)  # all held: the constrained system is the identity
     assert chol.backend == backend and chol.analyses == 1
     rng = np.random.default_rng(1)
     K = psd_stiffness(sim.energy, sim.x + 1e-3 * rng.standard_normal(sim.x.shape))  # a bent sheet
-    A = sp.csr_matrix(sp.diags(np.repeat(sim.masses, 3)) + sim.dt ** 2 * K)
+    system = stepper.blocks.from_sparse(sp.diags(np.repeat(sim.masses, 3)) + sim.dt ** 2 * K)
+    assert stepper.narrow.nb < stepper.blocks.nb  # the hinges' wing-tip couplings are lumped
+    A = stepper.narrow.matrix(stepper.preconditioner_blocks(system))
     b = rng.standard_normal(A.shape[0])
     y = chol.factor(A).solve(b)
     assert chol.analyses == 1  # its pattern lies in the kept analysis
