@@ -201,8 +201,9 @@ class LinearlyImplicitStepper:
             self._set_pattern(VertexBlockPattern((np.r_[old.bi, coo.row // 3], np.r_[old.bj, coo.col // 3]), old.n))
             raise _PatternChanged from None
 
-    def _solve(self, system: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """``system⁻¹ rhs`` ``(3n,)`` for the filtered system's blocks ``(nb, 3, 3)`` on :attr:`blocks`.
+    def _solve(self, system: np.ndarray, rhs: np.ndarray, product=None) -> np.ndarray:
+        """``system⁻¹ rhs`` ``(3n,)`` for the filtered system's blocks ``(nb, 3, 3)`` on :attr:`blocks`;
+        ``product`` ``(3n,) → (3n,)`` applies the system (default: through its own CSR matrix).
 
         Conjugate gradients preconditioned by the sparse Cholesky factor of the system's edge blocks (the
         1-ring pattern), each dropped block ``B_ij`` — the hinges' wing-tip couplings, ``h² q̄_ij I₃`` with
@@ -222,7 +223,8 @@ class LinearlyImplicitStepper:
             factor = self.cholesky.factor_values(self.narrow.lower_values(self.preconditioner_blocks(system)))
         except NotPositiveDefiniteError:
             return self._pcg_failed(system, rhs)
-        A = P.matrix(system)
+        if product is None:
+            product = P.matrix(system).__matmul__
         tol = self.sim.linear_tolerance
         x = np.zeros_like(rhs)
         r = rhs.copy()
@@ -234,7 +236,7 @@ class LinearlyImplicitStepper:
             if iterations == self.sim.linear_max_iterations:
                 return self._pcg_failed(system, rhs)
             iterations += 1
-            Ap = A @ p
+            Ap = product(p)
             alpha = rz / (p @ Ap)
             x += alpha * p
             r -= alpha * Ap
@@ -360,7 +362,19 @@ class LinearlyImplicitStepper:
         rhs = np.einsum("nij,nj->ni", filt, b - (A_matrix @ z.ravel()).reshape(n, 3)) + z
         # the prescribed components exactly ((I − S) y = z holds for the exact solution), whatever the
         # iterative solve's tolerance
-        dv = self._solve(system, rhs.ravel()).reshape(n, 3)
+        constrained_filters = filt[constrained]
+
+        def product(p):
+            # S A S p + (I − S) p through A's CSR matrix, S acting on the constrained vertices alone
+            p = p.reshape(n, 3)
+            q = p.copy()
+            q[constrained] = np.einsum("kij,kj->ki", constrained_filters, p[constrained])
+            y = (A_matrix @ q.ravel()).reshape(n, 3)
+            y[constrained] = (np.einsum("kij,kj->ki", constrained_filters, y[constrained])
+                              + p[constrained] - q[constrained])
+            return y.ravel()
+
+        dv = self._solve(system, rhs.ravel(), product).reshape(n, 3)
         dv = (np.einsum("nij,nj->ni", filt, dv) + z).ravel()
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)

@@ -61,24 +61,37 @@ def test_largest_singular_values_in_closed_form(scale):
     assert got[0] == 0.0 and abs(got[1] - 2.5 * scale) <= 1e-15 * scale  # exact on multiples of I₃
 
 
-def _captured_system(material, n=10, frames=3, **kwargs):
-    """A cubic-shell sheet pinned along one edge and bent by gravity for ``frames``: its stepper and the last
-    filtered system (blocks on the stepper's pattern) with its right-hand side."""
-    v, f = sheet(n, 0.5, z=1.0)
+def _captured_system(material, n=10, frames=3, z=1.0, with_product=False, **kwargs):
+    """A cubic-shell sheet at height ``z`` pinned along one edge and bent by gravity for ``frames``: its
+    stepper and the last filtered system (blocks on the stepper's pattern) with its right-hand side (and
+    the product the step applies it with)."""
+    v, f = sheet(n, 0.5, z=z)
     sim = ShellSimulation(v, f, material=MATERIAL_PRESETS[material], pinned=v[:, 0] < 1e-9, integrator=LI,
                           frame_dt=1 / 24, substeps=2, **kwargs)
     stepper = sim.linear_stepper
     seen = []
     solve = stepper._solve
 
-    def capture(system, rhs):
-        seen.append((system.copy(), rhs.copy()))
-        return solve(system, rhs)
+    def capture(system, rhs, product=None):
+        seen.append((system.copy(), rhs.copy(), product))
+        return solve(system, rhs, product)
 
     stepper._solve = capture
     for _ in range(frames):
         sim.step()
-    return sim, stepper, *seen[-1]
+    system, rhs, product = seen[-1]
+    return (sim, stepper, system, rhs, product) if with_product else (sim, stepper, system, rhs)
+
+
+def test_the_step_applies_the_filtered_system_without_its_matrix():
+    """PCG applies ``S A S + I − S`` through ``A``'s CSR matrix and the filters of the constrained vertices
+    (pins and, on the floor, contact normals): the same as the filtered blocks' own matrix."""
+    sim, stepper, system, _, product = _captured_system("COTTON", z=0.004, with_product=True, ground_height=0.0,
+                                                        collision_thickness=0.003, friction=0.3)
+    assert sim.stats["contacts_in_solve"] > 0
+    p = np.random.default_rng(5).standard_normal(3 * sim.n)
+    expected = stepper.blocks.matrix(system) @ p
+    assert np.allclose(product(p), expected, rtol=0, atol=1e-12 * np.abs(expected).max())
 
 
 @pytest.mark.parametrize("material", ["COTTON", "PAPER"])
@@ -135,7 +148,8 @@ def _linearly_implicit_and_backward_euler(v, f, make_energy, seed):
     v0 = 0.3 * np.random.default_rng(seed).standard_normal(v.shape)
     sims = []
     # the linear solve to round-off (its default tolerance, 1e-6 of Δv, is tested on its own below)
-    for integrator, extra in ((LI, {"linear_tolerance": 1e-14}), ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
+    for integrator, extra in ((LI, {"linear_tolerance": 1e-14}),
+                              ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
         sim = ShellSimulation(v, f, material=SOFT, energy=make_energy(), initial_velocities=v0, gravity=(0, 0, 0),
                               integrator=integrator, frame_dt=0.02, substeps=1, **extra)
         for _ in range(20):
