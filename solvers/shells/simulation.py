@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..sparse_cholesky import NotPositiveDefiniteError
 from .contact import (SelfCollision, ShellColliders, apply_contact_response, build_contact_potential,
                       ground_contacts)
 from .forces import WindField, isotropic_damping_matrix, lumped_masses, wind_forces
@@ -450,7 +451,12 @@ class ShellSimulation:
         external = self._external(x0, v0, t1)
         x_hat, v_hat = predict(self.integrator, h, x0, v0, a0)
         if self.integrator == "LINEARLY_IMPLICIT":
-            x, v, a, touching = self.linear_stepper.step(x0, v0, t1, pin_now, external)
+            try:
+                x, v, a, touching = self.linear_stepper.step(x0, v0, t1, pin_now, external)
+            except NotPositiveDefiniteError:  # M + h²K with K ⪰ 0 is SPD unless something is NaN or infinite
+                raise ShellSimulationError(
+                    f"the shell simulation became unstable at t = {t1:.4g} s (NaN or infinite forces); "
+                    "try more substeps, more damping or a stiffer membrane") from None
             iterations, refac, converged = 1, 1, True
             self.stats["contacts_in_solve"] += touching
             self.stats["collisions_resolved"] += touching

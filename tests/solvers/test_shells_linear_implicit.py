@@ -12,7 +12,7 @@ from solvers import sparse_cholesky
 from solvers.shells import MATERIAL_PRESETS, ShellColliders, ShellMaterial, build_shell_energy
 from solvers.shells.materials import ShellEnergy
 from solvers.shells.linear_implicit import largest_singular_values, psd_stiffness
-from solvers.shells.simulation import ShellSimulation, interpolate_track
+from solvers.shells.simulation import ShellSimulation, ShellSimulationError, interpolate_track
 from solvers.shells.statics import static_solve
 from solvers.sparse_cholesky import available_backends
 
@@ -81,6 +81,19 @@ def _captured_system(material, n=10, frames=3, z=1.0, with_product=False, **kwar
         sim.step()
     system, rhs, product = seen[-1]
     return (sim, stepper, system, rhs, product) if with_product else (sim, stepper, system, rhs)
+
+
+def test_a_nan_in_the_state_stops_with_a_simulation_error():
+    """NaN positions make the system's factorisation fail: the step raises the simulation's own error (the
+    bake reports it and keeps its frames), the state is left as it was, nothing else escapes."""
+    v, f = sheet(6, 0.5, z=1.0)
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], integrator=LI, substeps=2)
+    sim.step()
+    sim.x[4] = np.nan
+    before = sim.time
+    with pytest.raises(ShellSimulationError, match="unstable"):
+        sim.step()
+    assert sim.time == before
 
 
 def test_the_step_applies_the_filtered_system_without_its_matrix():
