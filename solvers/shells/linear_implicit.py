@@ -20,7 +20,7 @@ The linear system is solved by conjugate gradients preconditioned with the Chole
 (:meth:`LinearlyImplicitStepper._solve`): that factor costs 3–4× less than the whole pattern's, and two
 to six iterations reach the default tolerance (``linear_tolerance``, 1e-5 of ``Δv``).
 
-Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here with a direct solver:
+Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here in the preconditioned solve:
 ``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
 ``Δv`` prescribed (they follow their track); a vertex that the guess ``x₀ + h (v₀ + h f_ext/m)``
 (gravity and wind alone) brings within the clearance of the ground or a collider, plus a band of a
@@ -120,7 +120,7 @@ class LinearlyImplicitStepper:
         self._released = np.zeros(0, np.int64)  # contact vertices whose constraint pulled last substep
         self._sticking = np.zeros(0, np.int64)  # contact vertices held by static friction
         self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
-        self.cholesky = None  # SparseCholesky analysed on it
+        self.cholesky = None  # SparseCholesky of the preconditioner, analysed on :attr:`narrow`
         self.pattern_setups = 0  # 1, or more if a term coupled vertices outside the pattern (it widens)
         self.narrow = None  # VertexBlockPattern of the faces' edges alone (the preconditioner's)
         self._wide_cholesky = None  # SparseCholesky on :attr:`blocks`, for a system PCG does not solve
@@ -129,9 +129,10 @@ class LinearlyImplicitStepper:
 
     def _setup(self, x0) -> None:
         """The vertex-block pattern (every pair of vertices sharing a face or a hinge stencil: all that
-        springs, St. Venant–Kirchhoff, hinges, cubic shells and hinge damping couple) and the sparse
-        Cholesky analysed on it (:class:`~solvers.sparse_cholesky.SparseCholesky`), once: the pattern of
-        the unconstrained ``M + h²K`` with full 3 × 3 blocks, which holds every filtered system ``S A S``.
+        springs, St. Venant–Kirchhoff, hinges, cubic shells and hinge damping couple), its edge (1-ring)
+        part and the sparse Cholesky of the preconditioner analysed on that
+        (:class:`~solvers.sparse_cholesky.SparseCholesky`), once: patterns of the unconstrained ``M + h²K``
+        with full 3 × 3 blocks, which hold every filtered system ``S A S``.
         (A constrained system loses the rows of held vertices: analysed on the first one, a sheet that
         starts at rest on a floor with friction got a diagonal pattern and 8× the fill later. Analysing
         the scalar pattern of a flat sheet instead misses the out-of-plane couplings that are zero there.)
@@ -262,6 +263,7 @@ class LinearlyImplicitStepper:
         return pre
 
     def _pcg_failed(self, system: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """Count a PCG failure (three: PCG is no longer tried) and solve directly."""
         self.sim.stats["linear_direct_fallbacks"] += 1
         self.pcg_failures += 1
         if self.pcg_failures >= 3:
@@ -360,8 +362,6 @@ class LinearlyImplicitStepper:
         constrained = pins if contact is None else np.union1d(pins, contact[0])
         system = P.filtered(A, filt, constrained, in_place=True)  # (A itself is done with: A_matrix holds it)
         rhs = np.einsum("nij,nj->ni", filt, b - (A_matrix @ z.ravel()).reshape(n, 3)) + z
-        # the prescribed components exactly ((I − S) y = z holds for the exact solution), whatever the
-        # iterative solve's tolerance
         constrained_filters = filt[constrained]
 
         def product(p):
@@ -375,6 +375,8 @@ class LinearlyImplicitStepper:
             return y.ravel()
 
         dv = self._solve(system, rhs.ravel(), product).reshape(n, 3)
+        # the prescribed components exactly ((I − S) y = z holds for the exact solution), whatever the
+        # iterative solve's tolerance
         dv = (np.einsum("nij,nj->ni", filt, dv) + z).ravel()
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
