@@ -18,7 +18,8 @@ and numerically damped (more substeps: less damping). Not energy-conserving: New
 The linear system is solved by conjugate gradients preconditioned with the Cholesky factor of its edge
 (1-ring) blocks, the hinges' wing-tip couplings lumped onto the diagonal
 (:meth:`LinearlyImplicitStepper._solve`): that factor costs 3–4× less than the whole pattern's, and two
-to six iterations reach the default tolerance (``linear_tolerance``, 1e-5 of ``Δv``).
+to four iterations reach the default tolerance on cotton, four to eight on paper (``linear_tolerance``,
+1e-4 of ``Δv``).
 
 Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here in the preconditioned solve:
 ``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
@@ -215,7 +216,7 @@ class LinearlyImplicitStepper:
         ``Δv``: measured to track it within 1.5× on cotton and paper). Falls back to the factor of the
         whole pattern when PCG does not get there in ``linear_max_iterations`` (and for good after three
         such substeps). The edge pattern's factor costs 3–4× less than the whole one (6,400 vertices:
-        25 vs 80 ms) and takes two PCG iterations on cotton, four to six on paper.
+        25 vs 80 ms). At the default 1e-4: 2–3 iterations on a cotton flag, about 8 on paper.
         """
         P = self.blocks
         if len(self._dropped) == 0 or not self.use_pcg:

@@ -132,7 +132,8 @@ def test_pcg_solves_to_its_tolerance(material, iterations):
     round-off at a tight tolerance."""
     sim, stepper, system, rhs = _captured_system(material)
     exact = stepper._direct(system, rhs)
-    for tol, bound in ((1e-5, 5e-5), (1e-12, 1e-10)):
+    assert sim.linear_tolerance == 1e-4  # the default
+    for tol, bound in ((1e-4, 5e-4), (1e-5, 5e-5), (1e-12, 1e-10)):
         sim.linear_tolerance = tol
         before = sim.stats["linear_iterations"]
         x = stepper._solve(system, rhs)
