@@ -160,6 +160,7 @@ class LinearlyImplicitStepper:
         if len(dropped) == 0:
             narrow, index = pattern, np.arange(pattern.nb)
         self.narrow, self._narrow_index, self._dropped = narrow, index, dropped
+        self._dropped_ends = (pattern.bi[dropped], pattern.bj[dropped])  # the vertices each is lumped onto
         self.cholesky = SparseCholesky(narrow.lower_matrix_pattern(), block_size=3)
         rows, cols = self.cholesky.lower_keys()
         if not (np.array_equal(rows, narrow.lower_rows) and np.array_equal(cols, narrow.lower_cols)):
@@ -255,12 +256,11 @@ class LinearlyImplicitStepper:
         """The preconditioner of :meth:`_solve` as blocks ``(nb', 3, 3)`` of :attr:`narrow`: the edge blocks of
         ``system`` ``(nb, 3, 3)`` (on :attr:`blocks`), each dropped block lumped onto both diagonals as
         ``σ_max(B_ij) I₃``."""
-        P = self.blocks
+        n = self.blocks.n
         pre = system[self._narrow_index]
         lumped = largest_singular_values(system[self._dropped])
-        per_vertex = (np.bincount(P.bi[self._dropped], lumped, P.n)
-                      + np.bincount(P.bj[self._dropped], lumped, P.n))
-        self.narrow.add_diagonal(pre, per_vertex)
+        bi, bj = self._dropped_ends
+        self.narrow.add_diagonal(pre, np.bincount(bi, lumped, n) + np.bincount(bj, lumped, n))
         return pre
 
     def _pcg_failed(self, system: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -377,8 +377,9 @@ class LinearlyImplicitStepper:
 
         dv = self._solve(system, rhs.ravel(), product).reshape(n, 3)
         # the prescribed components exactly ((I − S) y = z holds for the exact solution), whatever the
-        # iterative solve's tolerance
-        dv = (np.einsum("nij,nj->ni", filt, dv) + z).ravel()
+        # iterative solve's tolerance (S = I and z = 0 elsewhere)
+        dv[constrained] = np.einsum("kij,kj->ki", constrained_filters, dv[constrained]) + z[constrained]
+        dv = dv.ravel()
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
         v1 = v0 + dv.reshape(n, 3)
