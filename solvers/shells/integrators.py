@@ -103,11 +103,13 @@ def spring_gauss_newton_blocks(term, x) -> tuple[np.ndarray, np.ndarray]:
     :func:`spring_gauss_newton_hessian` (the edge's ``(6, 6)`` matrix is ``[[b, −b], [−b, b]]``)."""
     e = np.asarray(term.edges, np.int64)
     d = x[e[:, 1]] - x[e[:, 0]]
-    length = np.linalg.norm(d, axis=1)
-    u = d / np.maximum(length, 1e-300)[:, None]
-    uu = u[:, :, None] * u[:, None, :]
-    tension = np.maximum(0.0, 1.0 - np.asarray(term.rest_lengths, float) / np.maximum(length, 1e-300))
-    b = 2.0 * np.asarray(term.stiffness, float)[:, None, None] * (uu + tension[:, None, None] * (np.eye(3) - uu))
+    squared = np.einsum("ij,ij->i", d, d)
+    inverse = np.divide(1.0, squared, out=np.zeros_like(squared), where=squared > 0.0)  # 1/|e|² (0 for e = 0)
+    tension = np.where(squared > 0.0, np.maximum(0.0, 1.0 - np.asarray(term.rest_lengths, float) * np.sqrt(inverse)), 0.0)
+    k2 = 2.0 * np.asarray(term.stiffness, float)
+    # 2k ((1 − t) êêᵀ + t I) = (2k (1 − t) / |e|²) e eᵀ + 2k t I
+    b = ((k2 * (1.0 - tension) * inverse)[:, None] * d)[:, :, None] * d[:, None, :]
+    b[:, [0, 1, 2], [0, 1, 2]] += (k2 * tension)[:, None]
     return e, b
 
 

@@ -17,9 +17,10 @@ membrane (cotton: ``h²k/m ~ 10⁶``) and large rotations cost nothing extra; it
 and numerically damped (more substeps: less damping). Not energy-conserving: Newmark stays the default.
 The linear system is solved by conjugate gradients preconditioned with the Cholesky factor of its edge
 (1-ring) blocks, the hinges' wing-tip couplings lumped onto the diagonal
-(:meth:`LinearlyImplicitStepper._solve`): that factor costs 3–4× less than the whole pattern's, and two
-to four iterations reach the default tolerance on cotton, four to eight on paper (``linear_tolerance``,
-1e-4 of ``Δv``).
+(:meth:`LinearlyImplicitStepper._solve`): that factor costs 3–4× less than the whole pattern's, and about
+two iterations reach the default tolerance on cotton, four to six on paper (``linear_tolerance``, 1e-3 of
+``Δv``: the difference it makes stays below what a 1e-7 m nudge of the initial state does to a swinging
+sheet, and an order of magnitude below the difference between 2 and 4 substeps).
 
 Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here in the preconditioned solve:
 ``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
@@ -161,6 +162,9 @@ class LinearlyImplicitStepper:
             narrow, index = pattern, np.arange(pattern.nb)
         self.narrow, self._narrow_index, self._dropped = narrow, index, dropped
         self._dropped_ends = (pattern.bi[dropped], pattern.bj[dropped])  # the vertices each is lumped onto
+        self._dropped_mask = np.zeros(pattern.nb, bool)
+        self._dropped_mask[dropped] = True
+        self._spring_terms_clear = {}  # id(spring term) → whether its edges miss the dropped blocks
         self.cholesky = SparseCholesky(narrow.lower_matrix_pattern(), block_size=3)
         rows, cols = self.cholesky.lower_keys()
         if not (np.array_equal(rows, narrow.lower_rows) and np.array_equal(cols, narrow.lower_cols)):
@@ -172,6 +176,12 @@ class LinearlyImplicitStepper:
         # the constant part of M (1 + h c_air) + h² K
         self._constant_A = (h * h) * const_K
         pattern.add_diagonal(self._constant_A, sim.masses * (1.0 + h * sim.air_damping))
+        # the dropped blocks' constant part (h² Q̄ of cubic shells and plates): its σ_max once, and lumped
+        # per vertex (:meth:`preconditioner_blocks` uses them while nothing else reaches those blocks)
+        self._constant_sigma = largest_singular_values(self._constant_A[dropped])
+        bi, bj = self._dropped_ends
+        self._constant_lumped = np.bincount(bi, self._constant_sigma, sim.n) + np.bincount(bj, self._constant_sigma, sim.n)
+        self.dropped_blocks_constant = True  # set by each substep's assembly (:meth:`_system_blocks`, :meth:`step`)
 
     def _system_blocks(self, x0) -> np.ndarray:
         """``M (1 + h c_air) + h² K`` with ``K`` of :func:`psd_stiffness` at ``x0``, as blocks ``(nb, 3, 3)`` of
@@ -179,18 +189,29 @@ class LinearlyImplicitStepper:
         P = self.blocks
         h2 = self.sim.dt ** 2
         A = self._constant_A.copy()
+        constant = True  # whether the dropped blocks hold the constant part alone
         for t in getattr(self.sim.energy, "terms", [self.sim.energy]):
             if _is_spring_term(t):
-                P.add_springs(A, *spring_gauss_newton_blocks(t, x0), scale=h2)
+                edges, spring_blocks = spring_gauss_newton_blocks(t, x0)
+                P.add_springs(A, edges, spring_blocks, scale=h2)
+                clear = self._spring_terms_clear.get(id(t))
+                if clear is None:
+                    hit = P.block_index(edges.max(axis=1), edges.min(axis=1))
+                    clear = self._spring_terms_clear[id(t)] = not self._dropped_mask[hit].any()
+                constant &= clear
             elif hasattr(t, "rest_weights") and hasattr(t, "hinge_angle_gradients"):
                 _, g, ids = t.hinge_angle_gradients(x0)
                 gflat = g.reshape(len(g), 12)
                 weights = 2.0 * np.asarray(t.rest_weights, float)
                 P.add_elements(A, ids, weights[:, None, None] * gflat[:, :, None] * gflat[:, None, :], scale=h2)
+                constant = False
             elif hasattr(t, "plate_q"):
                 continue  # constant, in _constant_A
             else:
-                A += h2 * self._from_sparse(t.hessian(x0))
+                blocks = self._from_sparse(t.hessian(x0))
+                constant &= not blocks[self._dropped].any()
+                A += h2 * blocks
+        self.dropped_blocks_constant = constant
         return A
 
     def _from_sparse(self, M) -> np.ndarray:
@@ -204,9 +225,10 @@ class LinearlyImplicitStepper:
             self._set_pattern(VertexBlockPattern((np.r_[old.bi, coo.row // 3], np.r_[old.bj, coo.col // 3]), old.n))
             raise _PatternChanged from None
 
-    def _solve(self, system: np.ndarray, rhs: np.ndarray, product=None) -> np.ndarray:
+    def _solve(self, system: np.ndarray, rhs: np.ndarray, product=None, held=None) -> np.ndarray:
         """``system⁻¹ rhs`` ``(3n,)`` for the filtered system's blocks ``(nb, 3, 3)`` on :attr:`blocks`;
-        ``product`` ``(3n,) → (3n,)`` applies the system (default: through its own CSR matrix).
+        ``product`` ``(3n,) → (3n,)`` applies the system (default: through its own CSR matrix); ``held`` as in
+        :meth:`preconditioner_blocks`.
 
         Conjugate gradients preconditioned by the sparse Cholesky factor of the system's edge blocks (the
         1-ring pattern), each dropped block ``B_ij`` — the hinges' wing-tip couplings, ``h² q̄_ij I₃`` with
@@ -217,13 +239,13 @@ class LinearlyImplicitStepper:
         ``Δv``: measured to track it within 1.5× on cotton and paper). Falls back to the factor of the
         whole pattern when PCG does not get there in ``linear_max_iterations`` (and for good after three
         such substeps). The edge pattern's factor costs 3–4× less than the whole one (6,400 vertices:
-        25 vs 80 ms). At the default 1e-4: 2–3 iterations on a cotton flag, about 8 on paper.
+        25 vs 80 ms). At the default 1e-3: about 2 iterations on a cotton flag, 4–6 on paper.
         """
         P = self.blocks
         if len(self._dropped) == 0 or not self.use_pcg:
             return self._direct(system, rhs)
         try:
-            factor = self.cholesky.factor_values(self.narrow.lower_values(self.preconditioner_blocks(system)))
+            factor = self.cholesky.factor_values(self.narrow.lower_values(self.preconditioner_blocks(system, held)))
         except NotPositiveDefiniteError:
             return self._pcg_failed(system, rhs)
         if product is None:
@@ -252,15 +274,32 @@ class LinearlyImplicitStepper:
         self.sim.stats["linear_iterations"] += iterations
         return x
 
-    def preconditioner_blocks(self, system: np.ndarray) -> np.ndarray:
+    def preconditioner_blocks(self, system: np.ndarray, held=None) -> np.ndarray:
         """The preconditioner of :meth:`_solve` as blocks ``(nb', 3, 3)`` of :attr:`narrow`: the edge blocks of
         ``system`` ``(nb, 3, 3)`` (on :attr:`blocks`), each dropped block lumped onto both diagonals as
-        ``σ_max(B_ij) I₃``."""
+        ``σ_max(B_ij) I₃``.
+
+        ``held`` ``(k,)``: the vertices whose filter is zero (pins, sticking contacts), given while the
+        dropped blocks hold nothing but their constant part ``B`` (cubic shells' and plates' ``h² Q̄``;
+        :attr:`dropped_blocks_constant`): then the σ computed once are lumped, those of blocks with a held
+        end left out (``S_i B S_j = 0``) — the same as σ of the filtered blocks without contacts, and an
+        upper bound at a contact normal (``σ_max(S_i B S_j) ≤ σ_max(B)`` for projections ``S``), so still
+        ``≥`` the system. Otherwise (``None``) σ of the filtered blocks themselves."""
         n = self.blocks.n
         pre = system[self._narrow_index]
-        lumped = largest_singular_values(system[self._dropped])
         bi, bj = self._dropped_ends
-        self.narrow.add_diagonal(pre, np.bincount(bi, lumped, n) + np.bincount(bj, lumped, n))
+        if held is None:
+            lumped = largest_singular_values(system[self._dropped])
+            self.narrow.add_diagonal(pre, np.bincount(bi, lumped, n) + np.bincount(bj, lumped, n))
+            return pre
+        diagonal = self._constant_lumped
+        if len(held):
+            hit = np.zeros(n, bool)
+            hit[held] = True
+            gone = np.flatnonzero(hit[bi] | hit[bj])
+            sigma = self._constant_sigma[gone]
+            diagonal = diagonal - np.bincount(bi[gone], sigma, n) - np.bincount(bj[gone], sigma, n)
+        self.narrow.add_diagonal(pre, diagonal)
         return pre
 
     def _pcg_failed(self, system: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -334,6 +373,7 @@ class LinearlyImplicitStepper:
             gflat = g.reshape(len(g), 12)
             P.add_elements(A, ids, sim.bending_damping * gflat[:, :, None] * gflat[:, None, :], scale=h)
             A_matrix = P.matrix(A)
+            self.dropped_blocks_constant = False
         b = h * f - h2_K_v0
         filt = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
         z = np.zeros((n, 3))
@@ -375,7 +415,10 @@ class LinearlyImplicitStepper:
                               + p[constrained] - q[constrained])
             return y.ravel()
 
-        dv = self._solve(system, rhs.ravel(), product).reshape(n, 3)
+        held = None
+        if self.dropped_blocks_constant:  # the vertices with every component prescribed
+            held = pins if contact is None else np.union1d(pins, contact[0][stick])
+        dv = self._solve(system, rhs.ravel(), product, held).reshape(n, 3)
         # the prescribed components exactly ((I − S) y = z holds for the exact solution), whatever the
         # iterative solve's tolerance (S = I and z = 0 elsewhere)
         dv[constrained] = np.einsum("kij,kj->ki", constrained_filters, dv[constrained]) + z[constrained]

@@ -194,7 +194,7 @@ class ShellSimulation:
                  plastic_yield_angle=None, plastic_rate=0.0, integrator="NEWMARK", jacobian="CONSTANT",
                  frame_dt=1.0 / 24.0, substeps=1, newton_tol=1e-8, max_newton=20, energy=None,
                  stall_ratio=0.9, implicit_contact=True, contact_stiffness=1.0e4, friction_velocity=4.0e-3,
-                 contact_max_newton=60, linear_tolerance=1e-4, linear_max_iterations=20):
+                 contact_max_newton=60, linear_tolerance=1e-3, linear_max_iterations=20):
         # --- mesh ---------------------------------------------------------------------------
         try:
             rest = np.array(rest_vertices, float)
@@ -377,6 +377,7 @@ class ShellSimulation:
             return False
         omega = np.sqrt(8.0 * k / float(self.masses.min()))  # 2 vertices, 2k per spring, several springs
         return self.dt * omega > 2.0
+
     def _external(self, x, v, t):
         f = self.masses[:, None] * self.gravity
         if self.wind:

@@ -72,9 +72,9 @@ def _captured_system(material, n=10, frames=3, z=1.0, with_product=False, **kwar
     seen = []
     solve = stepper._solve
 
-    def capture(system, rhs, product=None):
+    def capture(system, rhs, product=None, held=None):
         seen.append((system.copy(), rhs.copy(), product))
-        return solve(system, rhs, product)
+        return solve(system, rhs, product, held)
 
     stepper._solve = capture
     for _ in range(frames):
@@ -125,6 +125,59 @@ def test_the_lumped_preconditioner_bounds_the_system_and_keeps_translations(mate
     assert np.allclose((Pm @ t)[rows], (A @ t)[rows], rtol=0, atol=1e-12 * np.abs(A @ t).max())
 
 
+def _captured_with_held(**kwargs):
+    """Like :func:`_captured_system` (cotton), also recording the fully held vertices the step passed."""
+    v, f = sheet(10, 0.5, z=kwargs.pop("z", 1.0))
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], pinned=v[:, 0] < 1e-9, integrator=LI,
+                          frame_dt=1 / 24, substeps=2, **kwargs)
+    stepper = sim.linear_stepper
+    seen = []
+    solve = stepper._solve
+
+    def capture(system, rhs, product=None, held=None):
+        seen.append((system.copy(), held))
+        return solve(system, rhs, product, held)
+
+    stepper._solve = capture
+    for _ in range(3):
+        sim.step()
+    return sim, stepper, seen
+
+
+def test_the_constant_lumping_is_the_filtered_one_and_bounds_contacts():
+    """Cubic shells (the dropped blocks are ``h² q̄ I₃`` alone): the σ lumped once equal those of the filtered
+    system's blocks with pins (held blocks left out), and at floor contacts (normal projections, sticking
+    vertices held) stay an upper bound, so the preconditioner is still ``≥`` the system."""
+    sim, stepper, seen = _captured_with_held()
+    assert stepper.dropped_blocks_constant
+    system, held = seen[-1]
+    assert np.array_equal(held, sim.pinned_index)
+    once = stepper.preconditioner_blocks(system, held)
+    computed = stepper.preconditioner_blocks(system)
+    assert np.allclose(once, computed, rtol=0, atol=1e-14 * np.abs(computed).max())
+
+    sim, stepper, seen = _captured_with_held(z=0.004, ground_height=0.0, collision_thickness=0.003, friction=0.3)
+    assert sim.stats["contacts_in_solve"] > 0 and stepper.dropped_blocks_constant
+    system, held = seen[-1]
+    assert len(held) > len(sim.pinned_index)  # sticking contact vertices are held too
+    once = stepper.preconditioner_blocks(system, held)
+    computed = stepper.preconditioner_blocks(system)
+    extra = (once - computed)[stepper.narrow.diagonal]  # lumped diagonal: at least the filtered one
+    assert np.all(np.linalg.eigvalsh(extra) >= -1e-14 * np.abs(computed).max())
+    A = stepper.blocks.matrix(system).toarray()
+    P = stepper.narrow.matrix(once).toarray()
+    assert np.linalg.eigvalsh(P - A).min() >= -1e-12 * np.abs(A).max()
+
+
+@pytest.mark.parametrize("kwargs", [dict(bending_damping=1e-6), dict(model="DISCRETE_SHELLS")])
+def test_varying_wing_tip_blocks_are_lumped_from_the_system(kwargs):
+    """Hinge damping or the nonlinear hinge's Gauss–Newton part reach the wing-tip blocks each substep:
+    their σ are computed from the filtered system (the step passes no held set)."""
+    sim, stepper, seen = _captured_with_held(**kwargs)
+    assert not stepper.dropped_blocks_constant
+    assert all(held is None for _, held in seen)
+
+
 @pytest.mark.parametrize("material,iterations", [("COTTON", 6), ("PAPER", 12)])
 def test_pcg_solves_to_its_tolerance(material, iterations):
     """The PCG solve of a captured system agrees with the direct factor of the whole pattern to its
@@ -132,8 +185,8 @@ def test_pcg_solves_to_its_tolerance(material, iterations):
     round-off at a tight tolerance."""
     sim, stepper, system, rhs = _captured_system(material)
     exact = stepper._direct(system, rhs)
-    assert sim.linear_tolerance == 1e-4  # the default
-    for tol, bound in ((1e-4, 5e-4), (1e-5, 5e-5), (1e-12, 1e-10)):
+    assert sim.linear_tolerance == 1e-3  # the default
+    for tol, bound in ((1e-3, 5e-3), (1e-4, 5e-4), (1e-5, 5e-5), (1e-12, 1e-10)):
         sim.linear_tolerance = tol
         before = sim.stats["linear_iterations"]
         x = stepper._solve(system, rhs)
@@ -141,6 +194,30 @@ def test_pcg_solves_to_its_tolerance(material, iterations):
         if tol == 1e-5:
             assert 1 <= sim.stats["linear_iterations"] - before <= iterations
     assert sim.stats["linear_direct_fallbacks"] == 0
+
+
+@pytest.mark.parametrize("material", ["COTTON", "PAPER"])
+def test_the_default_tolerance_errs_far_less_than_the_integrator(material):
+    """A 1 m sheet swinging down from one edge for a quarter second: the default tolerance (1e-3 of Δv) moves
+    it from the solve to round-off by under a quarter of what doubling the substeps does (measured: 0.5 %
+    of it on cotton, 5–8 % on paper). (Later frames amplify any difference: such a sheet buckles, and a
+    1e-7 m nudge of its start grows to centimetres within a second.)"""
+    v, f = sheet(20, 1.0, z=1.0)
+
+    def run(substeps, **kwargs):
+        sim = ShellSimulation(v, f, material=MATERIAL_PRESETS[material], pinned=v[:, 0] < 1e-9, integrator=LI,
+                              frame_dt=1 / 24, substeps=substeps, linear_max_iterations=200, **kwargs)
+        for _ in range(6):
+            x = sim.step()
+        return x, sim
+
+    tight, _ = run(2, linear_tolerance=1e-12)
+    default, sim = run(2)
+    finer, _ = run(4, linear_tolerance=1e-12)
+    assert sim.linear_tolerance == 1e-3 and sim.stats["linear_direct_fallbacks"] == 0
+    solver_error = np.linalg.norm(default - tight, axis=1).max()
+    integrator_error = np.linalg.norm(finer - tight, axis=1).max()
+    assert 0 < solver_error < 0.25 * integrator_error
 
 
 def test_pcg_falls_back_to_the_direct_solve():
@@ -161,7 +238,7 @@ def _linearly_implicit_and_backward_euler(v, f, make_energy, seed):
     linearly implicit and the converged BACKWARD_EULER simulations."""
     v0 = 0.3 * np.random.default_rng(seed).standard_normal(v.shape)
     sims = []
-    # the linear solve to round-off (its default tolerance, 1e-6 of Δv, is tested on its own below)
+    # the linear solve to round-off (its default tolerance is tested on its own: test_pcg_solves_to_its_tolerance)
     for integrator, extra in ((LI, {"linear_tolerance": 1e-14}),
                               ("BACKWARD_EULER", {"newton_tol": 1e-13, "max_newton": 50})):
         sim = ShellSimulation(v, f, material=SOFT, energy=make_energy(), initial_velocities=v0, gravity=(0, 0, 0),
