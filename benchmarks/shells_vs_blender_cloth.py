@@ -10,7 +10,8 @@ the add-on exactly as a user has it.
 Scenes (a 1 m × 1 m sheet of ``--grid`` × ``--grid`` vertices, quads):
 
 * ``flag`` — hanging in the XZ plane, pinned along its x = 0 edge (a vertex
-  group ``pin``), blown by a Wind force field along +X (strength 20, noise 0.5);
+  group ``pin``), blown by a Wind force field along +X (strength 20, noise 0.5, seed 1 —
+  a new field's seed is otherwise taken from the clock, and both cloths' gusts with it);
 * ``drape`` — horizontal at z = 0.6, falling onto a UV sphere of radius 0.35
   with a Collision modifier.
 
@@ -110,6 +111,7 @@ def build_scene(n, frames, scene_kind):
         wind.field.type = "WIND"
         wind.field.strength = 20.0
         wind.field.noise = 0.5
+        wind.field.seed = 1  # Blender seeds a new field from the clock: each run would blow other gusts
         wind.location = (-1.0, 0.0, 1.0)
         # local +Z → world (cos 30°, sin 30°, 0): mostly along the flag, partly across it (edge-on wind
         # alone exerts no pressure on a flat sheet, so neither cloth would move)

@@ -96,7 +96,9 @@ def evaluated_positions(obj):
     return co.reshape(-1, 3).astype(float) @ m[:3, :3].T + m[:3, 3]
 
 
-def wind_field(location, rotation, strength, noise=0.0, flow=0.0):
+def wind_field(location, rotation, strength, noise=0.0, flow=0.0, seed=1):
+    """A Wind force field; its noise ``seed`` fixed (Blender seeds a new field from the clock, so each run
+    of a scene would blow other gusts)."""
     wind = bpy.data.objects.new("Wind", None)
     bpy.context.scene.collection.objects.link(wind)
     wind.empty_display_type = "SINGLE_ARROW"
@@ -106,6 +108,7 @@ def wind_field(location, rotation, strength, noise=0.0, flow=0.0):
     wind.field.strength = strength
     wind.field.noise = noise
     wind.field.flow = flow
+    wind.field.seed = seed
     wind.location = location
     wind.rotation_euler = rotation
     return wind

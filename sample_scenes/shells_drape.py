@@ -5,7 +5,8 @@ a Collision modifier and settles into folds; bending damping (ch. 4 §4, the
 Rayleigh force the notes use for draping) lets it come to rest. Baked with the
 linearly implicit integrator (backward Euler, one Newton step per substep, contact
 as velocity constraints in the solve): the stiff cotton membrane in contact
-takes one factorisation per substep.
+takes one factorisation per substep. Rendered through a Subdivision Surface
+modifier after the baked shape keys.
 """
 
 import sys
@@ -53,6 +54,11 @@ def main():
     x = _shells.evaluated_positions(sheet) if scene.frame_set(FRAMES) is None else None
     r = np.linalg.norm(x - np.array([0, 0, 0.45]), axis=1)
     print(f"shells_drape: closest approach to the sphere {r.min():.4f} m (radius 0.45)", flush=True)
+    # rendered as cloth usually is: subdivided after the baked shape keys (the folds at the free edges
+    # are a vertex or two wide at this resolution: cotton's own fold scale, (D/ρg)^(1/3) = 1.5 cm, is
+    # below the 3.4 cm edges)
+    subdivision = sheet.modifiers.new("Subdivision", "SUBSURF")
+    subdivision.levels, subdivision.render_levels = 1, 2
     _common.ground(scene, z=0.0)
     _common.studio(scene, camera_location=(2.4, -2.9, 1.9), target=(0, 0, 0.45), lens=45,
                    samples=args.samples, resolution=args.resolution)

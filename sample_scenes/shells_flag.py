@@ -47,6 +47,8 @@ def main():
     # wind mostly along the flag, a little across it; noise makes it flutter
     _shells.wind_field((-1.0, -0.6, 2.0), (0.0, math.radians(90), math.radians(25)), strength=6.0, noise=1.5)
     _shells.bake([flag])
+    subdivision = flag.modifiers.new("Subdivision", "SUBSURF")  # rendered smooth, after the baked keys
+    subdivision.levels, subdivision.render_levels = 1, 2
 
     bpy.ops.mesh.primitive_cylinder_add(radius=0.025, depth=pole_top + 0.1, location=(-0.02, 0, (pole_top + 0.1) / 2))
     bpy.context.object.data.materials.append(_shells.material("Pole", (0.6, 0.6, 0.62), 0.3, 1.0))

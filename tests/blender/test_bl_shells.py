@@ -212,6 +212,26 @@ def test_flag_moves_downwind(scene):
     assert np.abs(_key(obj, 4)[free, 2] - v[free, 2]).max() < 0.1  # it turns about the pole, it does not fly off
 
 
+def test_gusts_follow_the_fields_seed_and_rebakes_repeat(scene):
+    """Wind noise is drawn from the field's own ``seed`` (Blender gives a new field a time-based one): a
+    re-bake of the same scene repeats every key exactly, and another seed blows other gusts."""
+    scene.frame_start, scene.frame_end = 1, 6
+    obj, v = _sheet("Flag", n=8, size=1.0, z=2.0, plane="XZ")
+    pole = np.flatnonzero(v[:, 0] < 1e-9).tolist()
+    obj.vertex_groups.new(name="pole").add(pole, 1.0, "REPLACE")
+    obj.ddg_shell.pin_group = "pole"
+    obj.ddg_shell.integrator = "LINEARLY_IMPLICIT"
+    wind = _wind_field(scene, (0.5, -2.0, 1.5), (-math.pi / 2, 0.0, 0.0), 20.0)
+    wind.field.noise = 1.0
+    runs = []
+    for seed in (3, 3, 4):
+        wind.field.seed = seed
+        _select(obj)
+        assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+        runs.append(np.array([_key(obj, f) for f in range(1, 7)]))
+    assert np.array_equal(runs[0], runs[1])
+    assert np.abs(runs[2] - runs[0]).max() > 1e-3  # m
+
 def test_sheet_on_a_collision_sphere_ends_outside_it(scene):
     scene.frame_start, scene.frame_end = 1, 30
     bpy.ops.mesh.primitive_uv_sphere_add(radius=0.3, location=(0, 0, 0), segments=24, ring_count=12)
