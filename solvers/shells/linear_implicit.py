@@ -19,8 +19,8 @@ The linear system is solved by conjugate gradients preconditioned with the Chole
 (1-ring) blocks, the hinges' wing-tip couplings lumped onto the diagonal
 (:meth:`LinearlyImplicitStepper._solve`): that factor costs 3–4× less than the whole pattern's, and about
 two iterations reach the default tolerance on cotton, four to six on paper (``linear_tolerance``, 1e-3 of
-``Δv``: the difference it makes stays below what a 1e-7 m nudge of the initial state does to a swinging
-sheet, and an order of magnitude below the difference between 2 and 4 substeps).
+``Δv``: on a swinging sheet the difference it makes is a fifth to a hundredth of that between 2 and 4
+substeps, and of the order of what a 1e-7 m nudge of its initial vertices grows to).
 
 Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here in the preconditioned solve:
 ``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
@@ -148,7 +148,6 @@ class LinearlyImplicitStepper:
 
     def _set_pattern(self, pattern: VertexBlockPattern) -> None:
         sim = self.sim
-        h = sim.dt
         self.blocks = pattern
         self.pattern_setups += 1
         f = sim.faces
@@ -169,25 +168,37 @@ class LinearlyImplicitStepper:
         rows, cols = self.cholesky.lower_keys()
         if not (np.array_equal(rows, narrow.lower_rows) and np.array_equal(cols, narrow.lower_cols)):
             raise RuntimeError("the sparse Cholesky pattern differs from the block pattern")
+        self._constant_parts()
+        self.dropped_blocks_constant = True  # set by each substep's assembly (:meth:`_system_blocks`, :meth:`step`)
+
+    def _plate_terms(self):
+        return [t for t in getattr(self.sim.energy, "terms", [self.sim.energy])
+                if hasattr(t, "plate_q") and not _is_spring_term(t)]
+
+    def _constant_parts(self) -> None:
+        """The constant part of ``M (1 + h c_air) + h² K`` as blocks (``h² Q̄_θ̄ ⊗ I₃`` of cubic shells and plates,
+        and the masses), and its dropped blocks' σ_max and their per-vertex lumps (for
+        :meth:`preconditioner_blocks`). Again whenever plasticity changed a ``Q̄_θ̄`` (its
+        ``rest_hessian_revision``)."""
+        sim, pattern, h = self.sim, self.blocks, self.sim.dt
         const_K = np.zeros((pattern.nb, 3, 3))
-        for t in getattr(sim.energy, "terms", [sim.energy]):
-            if hasattr(t, "plate_q") and not _is_spring_term(t):
-                const_K += pattern.from_sparse(t.rest_hessian())
-        # the constant part of M (1 + h c_air) + h² K
+        plates = self._plate_terms()
+        for t in plates:
+            const_K += pattern.from_sparse(t.rest_hessian())
+        self._plate_revisions = [getattr(t, "rest_hessian_revision", 0) for t in plates]
         self._constant_A = (h * h) * const_K
         pattern.add_diagonal(self._constant_A, sim.masses * (1.0 + h * sim.air_damping))
-        # the dropped blocks' constant part (h² Q̄ of cubic shells and plates): its σ_max once, and lumped
-        # per vertex (:meth:`preconditioner_blocks` uses them while nothing else reaches those blocks)
-        self._constant_sigma = largest_singular_values(self._constant_A[dropped])
+        self._constant_sigma = largest_singular_values(self._constant_A[self._dropped])
         bi, bj = self._dropped_ends
         self._constant_lumped = np.bincount(bi, self._constant_sigma, sim.n) + np.bincount(bj, self._constant_sigma, sim.n)
-        self.dropped_blocks_constant = True  # set by each substep's assembly (:meth:`_system_blocks`, :meth:`step`)
 
     def _system_blocks(self, x0) -> np.ndarray:
         """``M (1 + h c_air) + h² K`` with ``K`` of :func:`psd_stiffness` at ``x0``, as blocks ``(nb, 3, 3)`` of
         :attr:`blocks`."""
         P = self.blocks
         h2 = self.sim.dt ** 2
+        if [getattr(t, "rest_hessian_revision", 0) for t in self._plate_terms()] != self._plate_revisions:
+            self._constant_parts()  # plastic flow moved a cubic shell's rest angles: its Q̄_θ̄ is new
         A = self._constant_A.copy()
         constant = True  # whether the dropped blocks hold the constant part alone
         for t in getattr(self.sim.energy, "terms", [self.sim.energy]):

@@ -513,3 +513,21 @@ def test_cholmod_and_superlu_take_the_same_steps(monkeypatch):
         if a.stats["contacts_in_solve"] > 0:
             break
     assert a.stats["contacts_in_solve"] > 0
+
+
+def test_plastic_flow_of_a_cubic_shell_renews_the_constant_part():
+    """Plasticity moves a cubic shell's rest angles, and with them its ``Q̄_θ̄`` (``rest_hessian_revision``):
+    the step's constant part ``M (1 + h c_air) + h² Q̄_θ̄ ⊗ I₃`` and its lumped wing-tip σ follow it."""
+    v, f = sheet(8, 0.4, z=1.0)
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["PAPER"], pinned=v[:, 0] < 1e-9, integrator=LI,
+                          frame_dt=1 / 24, substeps=2, plastic_yield_angle=0.02, plastic_rate=50.0)
+    for _ in range(4):
+        sim.step()
+    assert sim.stats["plastic_hinges"] > 0 and sim.bending.rest_hessian_revision > 0
+    stepper = sim.linear_stepper
+    stepper._system_blocks(sim.x)
+    P, h = stepper.blocks, sim.dt
+    expected = h * h * P.from_sparse(sim.bending.rest_hessian())
+    P.add_diagonal(expected, sim.masses * (1.0 + h * sim.air_damping))
+    assert np.allclose(stepper._constant_A, expected, rtol=0, atol=1e-14 * np.abs(expected).max())
+    assert np.allclose(stepper._constant_sigma, largest_singular_values(expected[stepper._dropped]), rtol=1e-12)
