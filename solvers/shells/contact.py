@@ -277,6 +277,14 @@ class ShellColliders:
         if not keep.any():
             raise ValueError("every collider triangle has zero area")
         f, th, mu = f[keep], th[keep], mu[keep]
+        # one order for the same triangles however they come (each turned to start at its smallest
+        # index, winding kept; then sorted): ties between equally near triangles, and so a chaotic
+        # drape, do not depend on it (Blender lists an evaluated mesh's loop triangles in an order
+        # that changes from run to run)
+        turn = (np.argmin(f, axis=1)[:, None] + np.arange(3)) % 3
+        f = np.take_along_axis(f, turn, axis=1)
+        order = np.lexsort((f[:, 2], f[:, 1], f[:, 0]))
+        f, th, mu = f[order], th[order], mu[order]
         edges = np.linalg.norm(np.stack([v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 1]],
                                          v[f[:, 0]] - v[f[:, 2]]], 1), axis=2).max(axis=1)
         self.n_input_vertices = len(v)

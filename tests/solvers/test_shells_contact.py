@@ -526,3 +526,22 @@ def test_first_minimum_per_group_is_what_a_stable_sort_puts_first():
     order = np.lexsort((values, groups))
     expected = order[np.concatenate([[True], groups[order][1:] != groups[order][:-1]])]
     assert np.array_equal(_first_minimum_per_group(values, groups), expected)
+
+
+def test_a_drape_does_not_depend_on_the_order_of_the_collider_triangles():
+    """The same sphere with its triangles listed in another order, each starting at another corner (as
+    Blender's loop triangles of an evaluated mesh come from run to run): the drape is the same to the bit,
+    though folding cloth amplifies the smallest difference (a tie broken another way)."""
+    sv, sf = icosphere(3, 0.35)
+    rng = np.random.default_rng(3)
+    shuffled = np.roll(sf[rng.permutation(len(sf))], 1, axis=1)  # other order, other first corner, same winding
+    v, f = sheet(14, 1.0, z=0.6, centre=True)
+    runs = []
+    for faces in (sf, shuffled):
+        sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=ShellColliders(sv, faces),
+                              integrator="LINEARLY_IMPLICIT", frame_dt=1 / 24, substeps=2, air_damping=0.1)
+        for _ in range(14):
+            x = sim.step()
+        assert sim.stats["contacts_in_solve"] > 0
+        runs.append(x)
+    assert np.array_equal(runs[0], runs[1])
