@@ -279,8 +279,8 @@ class ShellColliders:
         f, th, mu = f[keep], th[keep], mu[keep]
         # one order for the same triangles however they come (each turned to start at its smallest
         # index, winding kept; then sorted): ties between equally near triangles, and so a chaotic
-        # drape, do not depend on it (Blender lists an evaluated mesh's loop triangles in an order
-        # that changes from run to run)
+        # drape, do not depend on it (Blender's own UV sphere comes with its faces in another order
+        # each run: the same scene baked differently)
         turn = (np.argmin(f, axis=1)[:, None] + np.arange(3)) % 3
         f = np.take_along_axis(f, turn, axis=1)
         order = np.lexsort((f[:, 2], f[:, 1], f[:, 0]))

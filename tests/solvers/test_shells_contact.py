@@ -530,7 +530,7 @@ def test_first_minimum_per_group_is_what_a_stable_sort_puts_first():
 
 def test_a_drape_does_not_depend_on_the_order_of_the_collider_triangles():
     """The same sphere with its triangles listed in another order, each starting at another corner (as
-    Blender's loop triangles of an evaluated mesh come from run to run): the drape is the same to the bit,
+    Blender's UV sphere primitive lists its faces from run to run): the drape is the same to the bit,
     though folding cloth amplifies the smallest difference (a tie broken another way)."""
     sv, sf = icosphere(3, 0.35)
     rng = np.random.default_rng(3)
