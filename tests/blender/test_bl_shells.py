@@ -488,8 +488,9 @@ def test_instability_mid_bake_stops_and_keeps_frames(scene):
 def test_orthotropy_and_plasticity_reach_the_solver(scene):
     """A horizontal 10 cm rubber sheet clamped along one edge (two vertex rows) dips under gravity and springs
     back — an explicit run with 1600 substeps per frame dips 0.078 m; with a stiff material axis across the
-    clamp (object axis X, Y0 = 20 E) 0.057 m. Yielding hinges make it move differently; a UV axis without a
-    UV map is refused."""
+    clamp (object axis X, Y0 = 20 E) 0.057 m, the same with a UV map whose u runs along X, and a u along the
+    clamp stiffens nothing across it. Yielding hinges make it move differently; a UV axis without a UV map is
+    refused."""
     scene.frame_start, scene.frame_end = 1, 8
     obj, v = _sheet("Cantilever", n=7, size=0.1, z=1.0, quads=False)
     obj.vertex_groups.new(name="hold").add(np.flatnonzero(v[:, 0] < -0.03).tolist(), 1.0, "REPLACE")
@@ -512,7 +513,20 @@ def test_orthotropy_and_plasticity_reach_the_solver(scene):
     s.axis = "X"  # the sheet's own X: perpendicular to the held edge
     s.young_0, s.young_1 = 20.0, 1.0
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
-    assert 0.05 < dip() < 0.85 * iso  # stiffer across the clamp
+    object_axis = dip()
+    assert 0.05 < object_axis < 0.85 * iso  # stiffer across the clamp
+    # the same axis from a UV map whose u runs along x; one whose u runs along the clamp stiffens nothing there
+    loops = np.empty(len(obj.data.loops), np.int32)
+    obj.data.loops.foreach_get("vertex_index", loops)
+    for name, columns in (("u_along_x", [0, 1]), ("u_along_y", [1, 0])):
+        obj.data.uv_layers.new(name=name).uv.foreach_set("vector", v[loops][:, columns].astype(np.float32).ravel())
+    s.orthotropy = "UV"
+    s.uv_map = "u_along_x"
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    assert dip() == pytest.approx(object_axis, rel=1e-5)
+    s.uv_map = "u_along_y"
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    assert dip() > 0.9 * iso
     s.orthotropy = "NONE"
     s.use_plasticity = True
     s.plastic_yield_angle = 0.0
