@@ -73,13 +73,14 @@ def _captured_system(material, n=10, frames=3, z=1.0, with_product=False, **kwar
     solve = stepper._solve
 
     def capture(system, rhs, product=None, held=None):
-        seen.append((system.copy(), rhs.copy(), product))
+        seen.append((system.copy(), rhs.copy(), product, held))
         return solve(system, rhs, product, held)
 
     stepper._solve = capture
+    stepper.captured = seen  # every substep's (system, rhs, product, fully held vertices)
     for _ in range(frames):
         sim.step()
-    system, rhs, product = seen[-1]
+    system, rhs, product, _ = seen[-1]
     return (sim, stepper, system, rhs, product) if with_product else (sim, stepper, system, rhs)
 
 
@@ -125,40 +126,22 @@ def test_the_lumped_preconditioner_bounds_the_system_and_keeps_translations(mate
     assert np.allclose((Pm @ t)[rows], (A @ t)[rows], rtol=0, atol=1e-12 * np.abs(A @ t).max())
 
 
-def _captured_with_held(**kwargs):
-    """Like :func:`_captured_system` (cotton), also recording the fully held vertices the step passed."""
-    v, f = sheet(10, 0.5, z=kwargs.pop("z", 1.0))
-    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], pinned=v[:, 0] < 1e-9, integrator=LI,
-                          frame_dt=1 / 24, substeps=2, **kwargs)
-    stepper = sim.linear_stepper
-    seen = []
-    solve = stepper._solve
-
-    def capture(system, rhs, product=None, held=None):
-        seen.append((system.copy(), held))
-        return solve(system, rhs, product, held)
-
-    stepper._solve = capture
-    for _ in range(3):
-        sim.step()
-    return sim, stepper, seen
-
-
 def test_the_constant_lumping_is_the_filtered_one_and_bounds_contacts():
     """Cubic shells (the dropped blocks are ``h² q̄ I₃`` alone): the σ lumped once equal those of the filtered
     system's blocks with pins (held blocks left out), and at floor contacts (normal projections, sticking
     vertices held) stay an upper bound, so the preconditioner is still ``≥`` the system."""
-    sim, stepper, seen = _captured_with_held()
+    sim, stepper, system, _ = _captured_system("COTTON")
     assert stepper.dropped_blocks_constant
-    system, held = seen[-1]
+    held = stepper.captured[-1][3]
     assert np.array_equal(held, sim.pinned_index)
     once = stepper.preconditioner_blocks(system, held)
     computed = stepper.preconditioner_blocks(system)
     assert np.allclose(once, computed, rtol=0, atol=1e-14 * np.abs(computed).max())
 
-    sim, stepper, seen = _captured_with_held(z=0.004, ground_height=0.0, collision_thickness=0.003, friction=0.3)
+    sim, stepper, system, _ = _captured_system("COTTON", z=0.004, ground_height=0.0, collision_thickness=0.003,
+                                               friction=0.3)
     assert sim.stats["contacts_in_solve"] > 0 and stepper.dropped_blocks_constant
-    system, held = seen[-1]
+    held = stepper.captured[-1][3]
     assert len(held) > len(sim.pinned_index)  # sticking contact vertices are held too
     once = stepper.preconditioner_blocks(system, held)
     computed = stepper.preconditioner_blocks(system)
@@ -173,9 +156,9 @@ def test_the_constant_lumping_is_the_filtered_one_and_bounds_contacts():
 def test_varying_wing_tip_blocks_are_lumped_from_the_system(kwargs):
     """Hinge damping or the nonlinear hinge's Gauss–Newton part reach the wing-tip blocks each substep:
     their σ are computed from the filtered system (the step passes no held set)."""
-    sim, stepper, seen = _captured_with_held(**kwargs)
+    sim, stepper, _, _ = _captured_system("COTTON", **kwargs)
     assert not stepper.dropped_blocks_constant
-    assert all(held is None for _, held in seen)
+    assert all(held is None for *_, held in stepper.captured)
 
 
 @pytest.mark.parametrize("material,iterations", [("COTTON", 6), ("PAPER", 12)])
