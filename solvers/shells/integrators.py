@@ -98,14 +98,22 @@ def _is_spring_term(term) -> bool:
     return hasattr(term, "rest_lengths") and hasattr(term, "stiffness") and hasattr(term, "edges")
 
 
-def spring_gauss_newton_blocks(term, x) -> tuple[np.ndarray, np.ndarray]:
-    """``(edges (k, 2), b (k, 3, 3))``: each spring's clamped Hessian block ``b`` (N/m) of
-    :func:`spring_gauss_newton_hessian` (the edge's ``(6, 6)`` matrix is ``[[b, −b], [−b, b]]``)."""
+def spring_gauss_newton_blocks(term, x, compression: str = "CLAMP") -> tuple[np.ndarray, np.ndarray]:
+    """``(edges (k, 2), b (k, 3, 3))``: each spring's PSD Hessian block ``b`` (N/m) of
+    :func:`spring_gauss_newton_hessian` (the edge's ``(6, 6)`` matrix is ``[[b, −b], [−b, b]]``);
+    ``compression`` as there."""
     e = np.asarray(term.edges, np.int64)
     d = x[e[:, 1]] - x[e[:, 0]]
     squared = np.einsum("ij,ij->i", d, d)
     inverse = np.divide(1.0, squared, out=np.zeros_like(squared), where=squared > 0.0)  # 1/|e|² (0 for e = 0)
-    tension = np.where(squared > 0.0, np.maximum(0.0, 1.0 - np.asarray(term.rest_lengths, float) * np.sqrt(inverse)), 0.0)
+    strain = 1.0 - np.asarray(term.rest_lengths, float) * np.sqrt(inverse)  # 1 − |ē|/|e|
+    if isinstance(compression, str):
+        if compression not in ("CLAMP", "ABSOLUTE"):
+            raise ValueError("compression must be 'CLAMP', 'ABSOLUTE' or a boolean per spring")
+        strain = np.abs(strain) if compression == "ABSOLUTE" else np.maximum(strain, 0.0)
+    else:  # per spring: True = absolute
+        strain = np.where(np.asarray(compression, bool), np.abs(strain), np.maximum(strain, 0.0))
+    tension = np.where(squared > 0.0, strain, 0.0)
     k2 = 2.0 * np.asarray(term.stiffness, float)
     # 2k ((1 − t) êêᵀ + t I) = (2k (1 − t) / |e|²) e eᵀ + 2k t I
     b = ((k2 * (1.0 - tension) * inverse)[:, None] * d)[:, :, None] * d[:, None, :]
@@ -113,11 +121,14 @@ def spring_gauss_newton_blocks(term, x) -> tuple[np.ndarray, np.ndarray]:
     return e, b
 
 
-def spring_gauss_newton_hessian(term, x) -> sp.csr_matrix:
-    """The spring Hessian with its compressive part clamped: ``2k (êêᵀ + max(0, 1 − |ē|/|e|)(I − êêᵀ))`` per
-    edge on its two vertices ``(3n, 3n)`` — PSD, and exact for stretched springs (the tension's geometric
-    stiffness is what a hanging cloth needs)."""
-    e, b = spring_gauss_newton_blocks(term, x)
+def spring_gauss_newton_hessian(term, x, compression: str = "CLAMP") -> sp.csr_matrix:
+    """The spring Hessian made PSD: ``2k (êêᵀ + s (I − êêᵀ))`` per edge on its two vertices ``(3n, 3n)``, exact for
+    stretched springs (the tension's geometric stiffness is what a hanging cloth needs). The exact
+    transverse factor ``1 − |ē|/|e|`` is negative for a compressed spring; ``compression`` ``'CLAMP'`` takes
+    ``s = max(0, ·)`` (no transverse stiffness), ``'ABSOLUTE'`` ``s = |·|`` (the absolute-eigenvalue
+    projection, which keeps a vertex among compressed springs from moving freely across them within one
+    linearly implicit substep), or a boolean ``(k,)`` per spring (``True``: absolute)."""
+    e, b = spring_gauss_newton_blocks(term, x, compression)
     blocks = np.concatenate([np.concatenate([b, -b], 2), np.concatenate([-b, b], 2)], 1)  # (k, 6, 6)
     dof = np.concatenate([3 * e[:, :1] + np.arange(3), 3 * e[:, 1:] + np.arange(3)], 1)  # (k, 6)
     rows = np.repeat(dof, 6, axis=1).ravel()

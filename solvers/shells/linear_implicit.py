@@ -9,7 +9,9 @@ explicit guess ``x₀ + h v₀``)::
 
 with ``f`` the full nonlinear force (elastic ``−∇E``, gravity, wind, air and hinge damping), ``K`` a
 symmetric positive semidefinite stand-in of ``∇²E(x₀)`` — edge springs with their compressive part
-clamped (:func:`.integrators.spring_gauss_newton_hessian`), the cubic-shell / plate bending matrix
+clamped (:func:`.integrators.spring_gauss_newton_hessian`; at a vertex in contact, or released from one
+this substep, its absolute value: with none, a released vertex among held neighbours moved across its
+compressed springs at no cost, up to a quarter of the radius into a sphere it lay on), the cubic-shell / plate bending matrix
 ``Q̄_θ̄ ⊗ I₃`` (the same in every orientation), the nonlinear hinge's Gauss–Newton part
 ``Σ 2w_e ∇θ_e ∇θ_eᵀ`` at ``x₀``, St. Venant–Kirchhoff's own Hessian — and ``D = c_θ Σ ∇θ∇θᵀ`` the
 hinge-damping Jacobian. It costs one sparse factorisation per substep and no Newton loop, so a stiff
@@ -192,9 +194,10 @@ class LinearlyImplicitStepper:
         bi, bj = self._dropped_ends
         self._constant_lumped = np.bincount(bi, self._constant_sigma, sim.n) + np.bincount(bj, self._constant_sigma, sim.n)
 
-    def _system_blocks(self, x0) -> np.ndarray:
+    def _system_blocks(self, x0, absolute=None) -> np.ndarray:
         """``M (1 + h c_air) + h² K`` with ``K`` of :func:`psd_stiffness` at ``x0``, as blocks ``(nb, 3, 3)`` of
-        :attr:`blocks`."""
+        :attr:`blocks`; ``absolute`` ``(n,)`` bool: the vertices whose springs, compressed, keep the absolute
+        value of their transverse stiffness instead of none."""
         P = self.blocks
         h2 = self.sim.dt ** 2
         if [getattr(t, "rest_hessian_revision", 0) for t in self._plate_terms()] != self._plate_revisions:
@@ -203,7 +206,12 @@ class LinearlyImplicitStepper:
         constant = True  # whether the dropped blocks hold the constant part alone
         for t in getattr(self.sim.energy, "terms", [self.sim.energy]):
             if _is_spring_term(t):
-                edges, spring_blocks = spring_gauss_newton_blocks(t, x0)
+                if absolute is None or not absolute.any():
+                    compression = "CLAMP"
+                else:
+                    e = np.asarray(t.edges, np.int64)
+                    compression = absolute[e[:, 0]] | absolute[e[:, 1]]
+                edges, spring_blocks = spring_gauss_newton_blocks(t, x0, compression)
                 P.add_springs(A, edges, spring_blocks, scale=h2)
                 clear = self._spring_terms_clear.get(id(t))
                 if clear is None:
@@ -370,9 +378,17 @@ class LinearlyImplicitStepper:
         f = sim._forces(x0, v0, external)
         if self.blocks is None:
             self._setup(x0)
+        guess = x0 + h * (v0 + (h / m)[:, None] * external)  # where gravity and wind alone would take it
+        contact = self._contacts(x0, guess, h)
+        # the vertices at a collider, held or just released: their compressed springs keep a transverse
+        # stiffness in the step's matrix (:func:`.integrators.spring_gauss_newton_hessian`, 'ABSOLUTE')
+        at_collider = np.zeros(n, bool)
+        at_collider[self._released] = True
+        if contact is not None:
+            at_collider[contact[0]] = True
         while True:
             try:
-                A = self._system_blocks(x0)
+                A = self._system_blocks(x0, at_collider)
                 break
             except _PatternChanged:
                 continue
@@ -391,8 +407,6 @@ class LinearlyImplicitStepper:
         pins = sim.pinned_index
         filt[pins] = 0.0
         z[pins] = (pin_now - x0[pins]) / h - v0[pins]
-        guess = x0 + h * (v0 + (h / m)[:, None] * external)  # where gravity and wind alone would take it
-        contact = self._contacts(x0, guess, h)
         if contact is not None and len(self._released):
             # they pulled last substep: free to leave now, unless they are moving in
             inward = np.einsum("ij,ij->i", v0[contact[0]] - contact[3], contact[2]) < 0.0

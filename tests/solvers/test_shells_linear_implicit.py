@@ -514,3 +514,61 @@ def test_plastic_flow_of_a_cubic_shell_renews_the_constant_part():
     P.add_diagonal(expected, sim.masses * (1.0 + h * sim.air_damping))
     assert np.allclose(stepper._constant_A, expected, rtol=0, atol=1e-14 * np.abs(expected).max())
     assert np.allclose(stepper._constant_sigma, largest_singular_values(expected[stepper._dropped]), rtol=1e-12)
+
+
+def test_compressed_springs_at_a_collider_keep_a_transverse_stiffness():
+    """The spring blocks' compressive transverse factor ``1 − |ē|/|e| < 0``: clamped to 0, or its absolute value
+    (per spring); stretched springs are the same either way."""
+    from solvers.shells.integrators import spring_gauss_newton_blocks
+    from solvers.shells.membrane import EdgeSpringMembrane
+
+    v, f = sheet(4, 1.0)
+    springs = EdgeSpringMembrane(v, f, 10.0)
+    x = v.copy()
+    x[:, 0] *= 0.9  # compressed along x, the same along y
+    e, clamp = spring_gauss_newton_blocks(springs, x)
+    _, absolute = spring_gauss_newton_blocks(springs, x, "ABSOLUTE")
+    d = x[e[:, 1]] - x[e[:, 0]]
+    length = np.linalg.norm(d, axis=1)
+    strain = 1.0 - np.asarray(springs.rest_lengths) / length
+    u = d / length[:, None]
+    k2 = 2.0 * np.asarray(springs.stiffness, float)[:, None, None]
+    uu = u[:, :, None] * u[:, None, :]
+    assert np.allclose(absolute, k2 * (uu + np.abs(strain)[:, None, None] * (np.eye(3) - uu)), rtol=1e-12, atol=0)
+    assert np.allclose(clamp, k2 * (uu + np.maximum(strain, 0)[:, None, None] * (np.eye(3) - uu)), rtol=1e-12, atol=0)
+    compressed = strain < -1e-12
+    assert compressed.any() and np.allclose(clamp[~compressed], absolute[~compressed], rtol=1e-12, atol=0)
+    _, mixed = spring_gauss_newton_blocks(springs, x, compressed & (np.arange(len(e)) % 2 == 0))
+    pick = compressed & (np.arange(len(e)) % 2 == 0)
+    assert np.allclose(mixed[pick], absolute[pick]) and np.allclose(mixed[~pick], clamp[~pick])
+    with pytest.raises(ValueError):
+        spring_gauss_newton_blocks(springs, x, "NONE")
+
+
+def test_a_released_contact_is_not_carried_deep_into_the_collider():
+    """Cotton settling on a sphere: a contact released because its constraint pulled is free in the next
+    substep, where its still-held neighbours' compressed springs, with no transverse stiffness in the step's
+    matrix, let it move across them at almost no cost — measured up to 8.6 cm into the 0.35 m sphere
+    (26 cm at 80 × 80 vertices) before the projection after the step put it back. With the absolute
+    transverse stiffness for the springs at the collider: 4 mm (2 mm), the same cost per substep."""
+    sv, sf = icosphere(4, 0.35)
+    a, b, c = sv[sf[:, 0]], sv[sf[:, 1]], sv[sf[:, 2]]
+    planes = np.cross(b - a, c - a)
+    inscribed = np.abs(np.einsum("ij,ij->i", a, planes / np.linalg.norm(planes, axis=1)[:, None])).min()
+    v, f = sheet(40, 1.0, z=0.6, centre=True)
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=ShellColliders(sv, sf), integrator=LI,
+                          frame_dt=1 / 24, substeps=2, air_damping=0.1, friction=0.3, collision_thickness=0.002)
+    stepper = sim.linear_stepper
+    step = stepper.step
+    depth = []
+
+    def measured(*args):
+        out = step(*args)
+        depth.append(inscribed - np.linalg.norm(out[0], axis=1).min())  # before the projection after the step
+        return out
+
+    stepper.step = measured
+    for _ in range(24):
+        sim.step()
+    assert sim.stats["contacts_in_solve"] > 10000
+    assert max(depth) < 0.01  # m
