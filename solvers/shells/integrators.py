@@ -98,7 +98,7 @@ def _is_spring_term(term) -> bool:
     return hasattr(term, "rest_lengths") and hasattr(term, "stiffness") and hasattr(term, "edges")
 
 
-def spring_gauss_newton_blocks(term, x, compression: str = "CLAMP") -> tuple[np.ndarray, np.ndarray]:
+def spring_gauss_newton_blocks(term, x, compression="CLAMP") -> tuple[np.ndarray, np.ndarray]:
     """``(edges (k, 2), b (k, 3, 3))``: each spring's PSD Hessian block ``b`` (N/m) of
     :func:`spring_gauss_newton_hessian` (the edge's ``(6, 6)`` matrix is ``[[b, −b], [−b, b]]``);
     ``compression`` as there."""
@@ -113,15 +113,15 @@ def spring_gauss_newton_blocks(term, x, compression: str = "CLAMP") -> tuple[np.
         strain = np.abs(strain) if compression == "ABSOLUTE" else np.maximum(strain, 0.0)
     else:  # per spring: True = absolute
         strain = np.where(np.asarray(compression, bool), np.abs(strain), np.maximum(strain, 0.0))
-    tension = np.where(squared > 0.0, strain, 0.0)
+    transverse = np.where(squared > 0.0, strain, 0.0)  # s of 2k (êêᵀ + s (I − êêᵀ))
     k2 = 2.0 * np.asarray(term.stiffness, float)
-    # 2k ((1 − t) êêᵀ + t I) = (2k (1 − t) / |e|²) e eᵀ + 2k t I
-    b = ((k2 * (1.0 - tension) * inverse)[:, None] * d)[:, :, None] * d[:, None, :]
-    b[:, [0, 1, 2], [0, 1, 2]] += (k2 * tension)[:, None]
+    # 2k ((1 − s) êêᵀ + s I) = (2k (1 − s) / |e|²) e eᵀ + 2k s I
+    b = ((k2 * (1.0 - transverse) * inverse)[:, None] * d)[:, :, None] * d[:, None, :]
+    b[:, [0, 1, 2], [0, 1, 2]] += (k2 * transverse)[:, None]
     return e, b
 
 
-def spring_gauss_newton_hessian(term, x, compression: str = "CLAMP") -> sp.csr_matrix:
+def spring_gauss_newton_hessian(term, x, compression="CLAMP") -> sp.csr_matrix:
     """The spring Hessian made PSD: ``2k (êêᵀ + s (I − êêᵀ))`` per edge on its two vertices ``(3n, 3n)``, exact for
     stretched springs (the tension's geometric stiffness is what a hanging cloth needs). The exact
     transverse factor ``1 − |ē|/|e|`` is negative for a compressed spring; ``compression`` ``'CLAMP'`` takes
