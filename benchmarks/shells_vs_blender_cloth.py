@@ -32,7 +32,9 @@ this run and a run with 4× the substeps, over the sheet size (1 m); the
 issue's bar is ≤ 0.01. ``perturbation_deviation``: the same measure between this
 run and one whose initial vertices were moved by 1e-7 m at random (the same
 substeps) — how far the scene itself amplifies a difference far below any
-integrator's error by the last frame. Where it is above 0.01, any integration
+integrator's error by the last frame. ``blender_converged_deviation``: the same
+criterion for Blender's cloth, its last frame at quality 5 against quality 20
+(4× its steps per frame). Where it is above 0.01, any integration
 error above 1e-7 m grows at least as far, so no practical substep count makes
 the 4×-substep comparison agree within 1 % (measured at 2 substeps: a
 1,600-vertex cotton flag 0.035 and drape 0.24 — the flag's sheet buckles into
@@ -194,9 +196,16 @@ def main():
         objs["DDGShell"].ddg_shell.integrator = args.integrator
     substeps = args.substeps or objs["DDGShell"].ddg_shell.substeps
     load_before = os.getloadavg()[0]
-    blender_ms = None
+    blender_ms = blender_deviation = None
+    quality = cloth.settings.quality
     if not args.skip_blender:
-        blender_ms, _ = time_blender(scene, objs["BlenderCloth"], args.frames)
+        blender_ms, co_blender = time_blender(scene, objs["BlenderCloth"], args.frames)
+        # Blender's cloth under the same criterion: its quality (steps per frame) ×4; the setting's
+        # update frees the cloth cache, so the second run simulates afresh
+        cloth.settings.quality = 4 * quality
+        _, co_fine = time_blender(scene, objs["BlenderCloth"], args.frames)
+        cloth.settings.quality = quality
+        blender_deviation = float(np.linalg.norm(co_blender - co_fine, axis=1).max() / SIZE)
     ours_ms, x, setup_s, stats = time_ours(shells_op, objs["DDGShell"], args.frames, substeps)
     _, x_fine, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, 4 * substeps)
     deviation = float(np.linalg.norm(x - x_fine, axis=1).max() / SIZE)
@@ -213,7 +222,8 @@ def main():
         "perturbation_deviation": round(perturbation_deviation, 5),
         "ours_setup_s": round(setup_s, 3),
         "blender_version": bpy.app.version_string,
-        "blender_cloth_quality": cloth.settings.quality,
+        "blender_cloth_quality": quality,
+        "blender_converged_deviation": None if blender_deviation is None else round(blender_deviation, 5),
         "model": objs["DDGShell"].ddg_shell.model,
         "integrator": objs["DDGShell"].ddg_shell.integrator,
         "loadavg_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
