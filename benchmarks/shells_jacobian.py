@@ -9,8 +9,10 @@ Scene: a curved rest shell (a half tube of radius 0.3 m, 1 m long — a rubber g
 two axes, dropped from 0.55 m onto the ground: it tumbles and lands (``--open-radius 0.4`` starts it
 opened isometrically, so it also springs back while falling). Grids of 40 × 40 and 80 × 80 vertices.
 
-Reported per size: ms per step of each solver (wall clock, same process, same machine load), their
-ratio, and the max vertex deviation at the last frame, relative to the sheet size, of the constant-
+Reported per size: ms per step of each solver (wall clock, same process, the fastest of ``--repeats``
+runs, default 3, the two solvers' runs alternating — on a shared machine load only ever slows a run, so
+the minimum is the steadiest estimate; every run is in ``*_ms_runs``, and repeated runs must agree bit
+for bit), their ratio, and the max vertex deviation at the last frame, relative to the sheet size, of the constant-
 Jacobian run against (a) the exact-Jacobian run and (b) a 4×-substep constant-Jacobian run (the
 convergence criterion of the issue: ≤ 1 %).
 
@@ -82,20 +84,39 @@ def main():
     ap.add_argument("--substeps", type=int, default=2)
     ap.add_argument("--tol", type=float, default=1e-7)
     ap.add_argument("--open-radius", type=float, default=0.3)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="timed runs of each solver, interleaved; the fastest of each is reported")
     args = ap.parse_args()
+    if args.repeats < 1:
+        raise SystemExit("--repeats must be at least 1")
     global OPEN_RADIUS
     OPEN_RADIUS = args.open_radius
     out = {"verts": [], "constant_ms_per_step": [], "exact_ms_per_step": [], "ratio": [], "deviation": [],
            "deviation_vs_exact": [], "substeps": args.substeps, "frames": args.frames,
            "constant_refactorisations": [], "constant_newton_iterations": [], "exact_newton_iterations": [],
+           "constant_ms_runs": [], "exact_ms_runs": [], "repeats": args.repeats,
            "load_average": os.getloadavg()[0]}
     for n in args.sizes:
         # untimed warm-up of both solvers: the first large factorisations of a process pay for growing the
         # heap (measured 0.97 vs 0.53 s per factorisation at 6,400 vertices), which would bias the first run
         run(n, 1, 1, "CONSTANT", args.tol)
         run(n, 1, 1, "EXACT", args.tol)
-        xc, tc, sc, size = run(n, args.frames, args.substeps, "CONSTANT", args.tol)
-        xe, te, se, _ = run(n, args.frames, args.substeps, "EXACT", args.tol)
+        constant_runs, exact_runs = [], []
+        xc = xe = None
+        for _ in range(args.repeats):  # interleaved: a spell of load on the shared machine hits both
+            x, t, sc, size = run(n, args.frames, args.substeps, "CONSTANT", args.tol)
+            if xc is not None and not np.array_equal(x, xc):
+                raise SystemExit("the constant-Jacobian run differed between two identical runs")
+            xc = x
+            constant_runs.append(t)
+            x, t, se, _ = run(n, args.frames, args.substeps, "EXACT", args.tol)
+            if xe is not None and not np.array_equal(x, xe):
+                raise SystemExit("the exact-Jacobian run differed between two identical runs")
+            xe = x
+            exact_runs.append(t)
+        tc, te = min(constant_runs), min(exact_runs)
+        out["constant_ms_runs"].append([round(t, 2) for t in constant_runs])
+        out["exact_ms_runs"].append([round(t, 2) for t in exact_runs])
         xr, _, _, _ = run(n, args.frames, 4 * args.substeps, "CONSTANT", args.tol)
         out["verts"].append(n * n)
         out["constant_ms_per_step"].append(round(tc, 2))

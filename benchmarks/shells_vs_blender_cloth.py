@@ -20,6 +20,12 @@ defaults), its pin group set to ``pin`` for the flag; timed by stepping the
 scene with ``frame_set`` from ``frame_start`` to ``frame_end`` (the cloth
 cache advances one frame per call), wall time per frame.
 
+Both are timed ``--repeats`` times (default 3), Blender's run and ours
+alternating, and ``*_ms_per_frame`` is the fastest run of each (every run is
+in ``*_ms_runs``): on a shared machine a spell of load only ever slows a run,
+so the minimum is the steadiest estimate of either's cost. Our runs must
+agree bit for bit (checked).
+
 Ours: ``operators.shells.build_simulation`` — the very set-up the bake
 operator builds from the scene (pins, wind fields, collision objects,
 cotton defaults, the scene's gravity) with *Integrator › Linearly Implicit*,
@@ -179,6 +185,8 @@ def main():
     ap.add_argument("--frames", type=int, default=48)
     ap.add_argument("--scene", choices=("flag", "drape"), default="flag")
     ap.add_argument("--substeps", type=int, default=0, help="our substeps per frame (0: the operator's default)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="timed runs of each cloth, interleaved; the fastest of each is reported")
     ap.add_argument("--skip-blender", action="store_true", help="time only ours (for quick tuning)")
     ap.add_argument("--integrator", default="LINEARLY_IMPLICIT",
                     choices=("", "NEWMARK", "BACKWARD_EULER", "EXPLICIT", "LINEARLY_IMPLICIT"),
@@ -187,6 +195,8 @@ def main():
     args = ap.parse_args()
     if args.frames < 2:
         raise SystemExit("--frames must be at least 2")
+    if args.repeats < 1:
+        raise SystemExit("--repeats must be at least 1")
     module = blender_session.install_and_enable()
     import importlib
 
@@ -196,17 +206,29 @@ def main():
         objs["DDGShell"].ddg_shell.integrator = args.integrator
     substeps = args.substeps or objs["DDGShell"].ddg_shell.substeps
     load_before = os.getloadavg()[0]
-    blender_ms = blender_deviation = None
+    blender_deviation = None
     quality = cloth.settings.quality
+    blender_runs, ours_runs = [], []
+    x = co_blender = None
+    for _ in range(args.repeats):  # interleaved, so that a spell of load on the shared machine hits both
+        if not args.skip_blender:
+            cloth.settings.quality = quality  # (any cloth setting's update frees its cache: a fresh simulation)
+            ms, co = time_blender(scene, objs["BlenderCloth"], args.frames)
+            blender_runs.append(ms)
+            co_blender = co if co_blender is None else co_blender
+        ms, x_run, setup_s, stats = time_ours(shells_op, objs["DDGShell"], args.frames, substeps)
+        ours_runs.append(ms)
+        if x is not None and not np.array_equal(x, x_run):
+            raise SystemExit("our simulation differed between two identical runs")
+        x = x_run
     if not args.skip_blender:
-        blender_ms, co_blender = time_blender(scene, objs["BlenderCloth"], args.frames)
-        # Blender's cloth under the same criterion: its quality (steps per frame) ×4; the setting's
-        # update frees the cloth cache, so the second run simulates afresh
+        # Blender's cloth under the same criterion: its quality (steps per frame) ×4
         cloth.settings.quality = 4 * quality
         _, co_fine = time_blender(scene, objs["BlenderCloth"], args.frames)
         cloth.settings.quality = quality
         blender_deviation = float(np.linalg.norm(co_blender - co_fine, axis=1).max() / SIZE)
-    ours_ms, x, setup_s, stats = time_ours(shells_op, objs["DDGShell"], args.frames, substeps)
+    blender_ms = min(blender_runs) if blender_runs else None
+    ours_ms = min(ours_runs)
     _, x_fine, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, 4 * substeps)
     deviation = float(np.linalg.norm(x - x_fine, axis=1).max() / SIZE)
     _, x_perturbed, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, substeps, PERTURBATION)
@@ -217,6 +239,8 @@ def main():
         "frames": args.frames,
         "ours_ms_per_frame": round(ours_ms, 2),
         "blender_ms_per_frame": None if blender_ms is None else round(blender_ms, 2),
+        "ours_ms_runs": [round(t, 2) for t in ours_runs],
+        "blender_ms_runs": [round(t, 2) for t in blender_runs],
         "substeps": substeps,
         "converged_deviation": round(deviation, 5),
         "perturbation_deviation": round(perturbation_deviation, 5),
