@@ -16,7 +16,10 @@ for bit), their ratio, and the max vertex deviation at the last frame, relative 
 Jacobian run against (a) the exact-Jacobian run and (b) a 4×-substep constant-Jacobian run (the
 convergence criterion of the issue: ≤ 1 %).
 
-Measured (2 shared cores, load 0.6–1.4, 6 frames, 2 substeps, tol 1e-7, 24 Dec 2026, after an untimed
+Measured (2 shared cores, 25 Dec 2026, load 0.6–1.9, CHOLMOD, the fastest of 3 interleaved runs each;
+three runs): 1,600 vertices 43–53 vs 140–176 ms/step (3.51×, 3.28×, 3.27×), 6,400 vertices 0.25–0.30 vs
+0.85–1.05 s/step (3.44×, 3.57×, 3.37×); one timed run each (the same day) read 2.2–3.7× and 3.0–3.4×.
+Earlier (2 shared cores, load 0.6–1.4, 6 frames, 2 substeps, tol 1e-7, 24 Dec 2026, after an untimed
 warm-up of both solvers, with the L-BFGS correction of the kept factor, the residual-and-step stall test
 and the contraction stopping rule; three runs): 1,600 vertices 96–216 vs 355–744 ms/step (2.87×, 3.44×,
 4.56×; 13 refactorisations, 92 iterations in 12 steps), 6,400 vertices 0.78–1.34 vs 2.49–3.92 s (2.92×,
