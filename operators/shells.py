@@ -324,8 +324,30 @@ def _read_colliders(scene, colliders, frames, friction):
     return col, track
 
 
-def _wind_fields(scene):
-    """Every Wind force field of the scene as solver ``WindField`` objects (world space, at the current frame)."""
+#: A Wind field whose peak pressure pushes a sheet harder than this many times its weight is reported: strengths
+#: tuned for Blender's own cloth (0.3 kg per vertex by default, ~480 kg/m² on a 40 × 40 sheet of 1 m²) reach
+#: hundreds to thousands of g on a real-mass sheet, while the flag sample's gusty breeze peaks at ~10 g on cotton.
+WIND_WARNING_G = 50.0
+
+
+def _wind_warnings(obj_name, fields, area_density):
+    """Sentences for the fields ``[(name, WindField)]`` whose peak pressure ``|strength| (1 + noise)`` (N/m², face
+    on) exceeds :data:`WIND_WARNING_G` times the weight per area ``area_density · 9.81`` (N/m²) of the sheet."""
+    weight = float(area_density) * 9.81
+    out = []
+    for name, w in fields:
+        peak = abs(w.strength) * (1.0 + abs(w.noise))
+        if peak > WIND_WARNING_G * weight:
+            out.append(f"{obj_name}: Wind field {name!r} pushes it at up to {peak / weight:.0f} g ({peak:.4g} N/m² "
+                       f"face-on against its {area_density:.4g} kg/m²): a field strength here is a pressure in N/m², "
+                       "and strengths tuned for Blender's cloth (0.3 kg per vertex) are far too strong; a breeze on "
+                       "cloth is a few N/m²")
+    return out
+
+
+def _wind_fields(scene, named=False):
+    """Every Wind force field of the scene as solver ``WindField`` objects (world space, at the current frame);
+    ``named``: ``(object name, WindField)`` pairs."""
     out = []
     for o in scene.objects:
         fld = getattr(o, "field", None)
@@ -338,9 +360,10 @@ def _wind_fields(scene):
             continue
         # Blender's Wind blows along the field object's local Z for every shape (the shape only sets
         # where its falloff distance is measured from): a uniform direction, not radial from the empty
-        out.append(shells.WindField(strength=float(fld.strength), direction=tuple(d / norm), location=tuple(mw[:3, 3]),
-                                    shape="PLANE", noise=float(fld.noise), flow=float(fld.flow),
-                                    seed=int(getattr(fld, "seed", 0))))
+        w = shells.WindField(strength=float(fld.strength), direction=tuple(d / norm), location=tuple(mw[:3, 3]),
+                             shape="PLANE", noise=float(fld.noise), flow=float(fld.flow),
+                             seed=int(getattr(fld, "seed", 0)))
+        out.append((o.name, w) if named else w)
     return out
 
 
@@ -530,7 +553,9 @@ def build_simulation(context, obj, frames=None, exclude=()):
 
     # ---- environment
     gravity = tuple(scene.gravity) if scene.use_gravity else (0.0, 0.0, 0.0)
-    wind = tuple(_wind_fields(scene)) if s.use_wind else ()
+    named_winds = _wind_fields(scene, named=True) if s.use_wind else []
+    wind = tuple(w for _, w in named_winds)
+    warnings.extend(_wind_warnings(obj.name, named_winds, s.area_density))
     colliders, collider_track = (None, None)
     if s.use_collisions:
         colliders, collider_track = _read_colliders(scene, _collider_objects(context, set(exclude) | {obj}), frames,

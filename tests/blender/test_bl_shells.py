@@ -212,6 +212,33 @@ def test_flag_moves_downwind(scene):
     assert np.abs(_key(obj, 4)[free, 2] - v[free, 2]).max() < 0.1  # it turns about the pole, it does not fly off
 
 
+def test_a_wind_tuned_for_blenders_cloth_is_reported(scene, capfd):
+    """A field strength is a pressure (N/m²) on the sheet's real mass: 2000 — a strength that moves Blender's
+    0.3 kg-per-vertex cloth — pushes 0.15 kg/m² cotton at ~1,400 g (face on, 1 + noise 0.0). The bake still
+    runs and says so, naming the field; the 6 N/m² of a breeze with noise 1.5 (~10 g at its peak) says nothing."""
+    scene.frame_start, scene.frame_end = 1, 2
+    obj, v = _sheet("Flag", n=6, size=1.0, z=2.0, plane="XZ")
+    obj.vertex_groups.new(name="pole").add(np.flatnonzero(v[:, 0] < 1e-9).tolist(), 1.0, "REPLACE")
+    obj.ddg_shell.pin_group = "pole"
+    obj.ddg_shell.integrator = "LINEARLY_IMPLICIT"
+    wind = _wind_field(scene, (0.5, -2.0, 1.5), (-math.pi / 2, 0.0, 0.0), 2000.0)
+    wind.name = "Gale"
+    _select(obj)
+    capfd.readouterr()
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    text = "".join(capfd.readouterr())
+    peak_g = 2000.0 / (obj.ddg_shell.area_density * 9.81)
+    found = re.search(r"Flag: Wind field 'Gale' pushes it at up to (\d+) g \(2000 N/m²", text)
+    assert found, text[-2000:]
+    assert int(found.group(1)) == round(peak_g)
+    assert key_names(obj)[-1] == "ddg_shell_0002"
+    wind.field.strength = 6.0
+    wind.field.noise = 1.5
+    capfd.readouterr()
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    assert "pushes it at up to" not in "".join(capfd.readouterr())
+
+
 def test_gusts_follow_the_fields_seed_and_rebakes_repeat(scene):
     """Wind noise is drawn from the field's own ``seed`` (Blender gives a new field a time-based one): a
     re-bake of the same scene repeats every key exactly, and another seed blows other gusts."""
