@@ -142,7 +142,9 @@ def wind_forces(winds, t: float, x: np.ndarray, faces: np.ndarray, v: np.ndarray
     p0, p1, p2 = x[faces[:, 0]], x[faces[:, 1]], x[faces[:, 2]]
     area_normals = np.cross(p1 - p0, p2 - p0)
     centroids = (p0 + p1 + p2) / 3.0
-    fv = None if v is None else (v[faces[:, 0]] + v[faces[:, 1]] + v[faces[:, 2]]) / 3.0
+    fv = None  # the faces' mean velocities, for the fields with a normal drag ("flow") alone
+    if v is not None and any(w.flow > 0.0 for w in winds):
+        fv = (v[faces[:, 0]] + v[faces[:, 1]] + v[faces[:, 2]]) / 3.0
     total = np.zeros((len(faces), 3))
     for w in winds:
         total += w.face_forces(t, area_normals, centroids, fv)
