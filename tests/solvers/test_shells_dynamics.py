@@ -220,6 +220,39 @@ def test_wind_pushes_a_flag_along_the_wind_and_noise_is_deterministic():
     assert wf.sum(axis=0) == pytest.approx([0.0, 0.0, 3.0 / np.sqrt(2)], abs=1e-12)
 
 
+def test_wind_flow_is_a_drag_on_the_normal_velocity():
+    """A field's ``flow`` adds ``−flow · A (v̄·n̂) n̂`` per face (v̄ the face's mean velocity, a third to each
+    corner): on a flat 2 m sheet facing a wind of 3 N/m² and moving with (0.4, −0.7, 0.25) m/s, every vertex
+    feels (s − flow·v_z) × its barycentric area along z — the tangential motion no drag — and, being linear
+    in v, the drag of a random velocity field is the sum over faces of that formula; no velocity (or
+    flow 0) leaves the pressure alone."""
+    v, f = sheet(5, 2.0)
+    area = lumped_masses(v, f, 1.0)  # barycentric areas, m²
+    s, flow, u = 3.0, 1.5, np.array([0.4, -0.7, 0.25])
+    wind = WindField(strength=s, direction=(0, 0, 1), flow=flow)
+    got = wind_forces([wind], 0.0, v, f, np.tile(u, (len(v), 1)))
+    assert np.abs(got[:, :2]).max() <= 1e-12
+    assert got[:, 2] == pytest.approx((s - flow * u[2]) * area, rel=1e-12)
+    pressure = wind_forces([wind], 0.0, v, f)
+    assert pressure[:, 2] == pytest.approx(s * area, rel=1e-12)
+    still = wind_forces([WindField(strength=s, direction=(0, 0, 1))], 0.0, v, f, np.tile(u, (len(v), 1)))
+    assert np.array_equal(still, pressure)
+    # a curved sheet and a random velocity field: the per-face closed form
+    rng = np.random.default_rng(3)
+    x = v + 0.1 * rng.standard_normal(v.shape)
+    vel = rng.standard_normal(v.shape)
+    drag = wind_forces([wind], 0.0, x, f, vel) - wind_forces([wind], 0.0, x, f)
+    N = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])  # 2 A n̂
+    n_hat = N / np.linalg.norm(N, axis=1)[:, None]
+    A = 0.5 * np.linalg.norm(N, axis=1)
+    vbar = vel[f].mean(axis=1)
+    per_face = -flow * A[:, None] * np.einsum("ij,ij->i", vbar, n_hat)[:, None] * n_hat
+    expected = np.zeros_like(x)
+    for k in range(3):
+        np.add.at(expected, f[:, k], per_face / 3.0)
+    assert np.abs(drag - expected).max() <= 1e-12 * np.abs(expected).max()
+
+
 def test_plasticity_keeps_a_crease_past_the_yield_angle_and_springs_back_below():
     v, f = sheet(7, 1.0)
     fold = 1.2  # rad, about the mid line x = 0.5
