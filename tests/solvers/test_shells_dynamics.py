@@ -3,6 +3,7 @@ damping, wind, plasticity, the prefactored inexact Newton and its exact fallback
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from mesh_factory import sheet
 from solvers.shells import (CubicShellBending, DiscreteShellBending, EdgeSpringMembrane, ShellEnergy,
@@ -251,6 +252,58 @@ def test_wind_flow_is_a_drag_on_the_normal_velocity():
     for k in range(3):
         np.add.at(expected, f[:, k], per_face / 3.0)
     assert np.abs(drag - expected).max() <= 1e-12 * np.abs(expected).max()
+
+
+def test_a_point_wind_blows_radially_and_bad_fields_are_refused():
+    """``shape='POINT'``: each face feels ``s (n̂·r̂) A n̂`` with ``r̂`` from the field's location to the face's
+    centroid (a sheet 1 m above the point: the closed form per face, and the total upward push is below the
+    plane field's s·A, by the mean cosine). NaN, a zero direction, an unknown shape, negative noise or flow
+    raise ``ValueError``."""
+    v, f = sheet(6, 1.0, z=1.0)
+    v[:, :2] -= 0.5
+    s, loc = 4.0, np.array([0.0, 0.0, 0.0])
+    got = wind_forces([WindField(strength=s, location=loc, shape="POINT")], 0.0, v, f)
+    N = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    A = 0.5 * np.linalg.norm(N, axis=1)
+    n_hat = N / (2 * A)[:, None]
+    r = v[f].mean(axis=1) - loc
+    r_hat = r / np.linalg.norm(r, axis=1)[:, None]
+    per_face = s * (A * np.einsum("ij,ij->i", n_hat, r_hat))[:, None] * n_hat
+    expected = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(expected, f[:, k], per_face / 3.0)
+    assert np.abs(got - expected).max() <= 1e-12 * np.abs(expected).max()
+    assert 0.8 * s < got[:, 2].sum() < s and np.abs(got[:, :2].sum(axis=0)).max() <= 1e-12  # symmetric: no net side push
+    for bad in (dict(strength=np.nan), dict(direction=(0, 0, 0)), dict(shape="SPHERE"), dict(noise=-1.0),
+                dict(flow=-0.5), dict(location=(0, np.inf, 0))):
+        with pytest.raises(ValueError):
+            WindField(**{"strength": 1.0, "direction": (0, 0, 1), **bad})
+
+
+def test_the_implicit_steps_factor_solves_spd_and_indefinite_jacobians():
+    """``integrators._factor``: CHOLMOD where the matrix is positive definite, SuperLU's LU (with or without
+    the fill-reducing vertex order) where it is not — an exact Jacobian ``M + βh²∇²E`` of compressed cloth
+    can be indefinite —, each solve equal to ``A⁻¹ b`` to round-off."""
+    from solvers.shells.integrators import _factor
+    from solvers.sparse_cholesky import SparseCholesky
+
+    rng = np.random.default_rng(5)
+    n = 30  # 10 vertices × 3
+    B = sp.random(n, n, density=0.2, random_state=7) + sp.eye(n)
+    spd = (B @ B.T + sp.eye(n)).tocsr()
+    indefinite = (spd - 2.0 * sp.diags(np.r_[np.full(6, np.abs(spd.diagonal()).max()), np.zeros(n - 6)])).tocsr()
+    assert np.linalg.eigvalsh(indefinite.toarray()).min() < 0 < np.abs(np.linalg.eigvalsh(indefinite.toarray())).min()
+    b = rng.standard_normal(n)
+    order = (3 * rng.permutation(10)[:, None] + np.arange(3)).ravel()
+    for A in (spd, indefinite):
+        exact = np.linalg.solve(A.toarray(), b)
+        for o in (None, order):
+            for symmetric in (True, False):
+                for chol in (None, SparseCholesky(block_size=3)):
+                    if symmetric and A is indefinite:
+                        continue  # symmetric=True promises SPD
+                    x = _factor(A, o, symmetric=symmetric, cholesky=chol)(b)
+                    assert np.abs(x - exact).max() <= 1e-9 * np.abs(exact).max()
 
 
 def test_plasticity_keeps_a_crease_past_the_yield_angle_and_springs_back_below():
