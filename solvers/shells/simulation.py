@@ -113,8 +113,11 @@ def _track(track, k, name):
         times, positions = track
     except (TypeError, ValueError):
         raise ShellInputError(f"{name} must be a pair (times, positions)") from None
-    times = np.asarray(times, float).reshape(-1)
-    positions = np.asarray(positions, float)
+    try:
+        times = np.asarray(times, float).reshape(-1)
+        positions = np.asarray(positions, float)
+    except (TypeError, ValueError):
+        raise ShellInputError(f"{name} must be a pair (times, positions) of numeric arrays") from None
     F = len(times)
     if F == 0:
         raise ShellInputError(f"{name} needs at least one time")

@@ -427,6 +427,61 @@ def test_explicit_needs_a_small_step_and_reports_blow_up():
     assert len(frames) >= 1
 
 
+def _bad_inputs():
+    """``(ShellSimulation keyword changes, message fragment)``: every refusal of the solver's own checks."""
+    v, f = sheet(4)
+    no_hinges = ShellEnergy([EdgeSpringMembrane(v, f, 50.0)])
+    return [
+        (dict(rest_vertices="mesh"), "numeric arrays"),
+        (dict(faces=np.c_[f, f[:, :1]]), "triangulate n-gons"),
+        (dict(faces=f + 0.5), "integers"),
+        (dict(faces=np.where(f == 0, np.nan, f)), "integers"),
+        (dict(faces=f + 100), "do not exist"),
+        (dict(faces=np.r_[f, [[0, 0, 1]]]), "repeat a vertex"),
+        (dict(rest_vertices=np.zeros((16, 3))), "zero size"),
+        (dict(model="SPRINGS"), "model must be one of"),
+        (dict(membrane="CLOTH"), "membrane must be one of"),
+        (dict(jacobian="SECANT"), "jacobian must be one of"),
+        (dict(substeps="two"), "whole number"),
+        (dict(substeps=1.5), "substeps"),
+        (dict(air_damping=-1.0), "air_damping must be at least 0"),
+        (dict(air_damping="still"), "air_damping must be a number"),
+        (dict(air_damping=np.inf), "air_damping must be finite"),
+        (dict(wind=["gale"]), "WindField"),
+        (dict(colliders="Sphere"), "ShellColliders"),
+        (dict(material=object()), "no area density"),
+        (dict(material_axis=np.ones((3, 3))), "material_axis must be"),
+        (dict(material_axis=[np.nan, 0.0, 1.0]), "material_axis has NaN"),
+        (dict(energy=no_hinges, bending_damping=0.1), "bending damping needs"),
+        (dict(energy=no_hinges, plastic_yield_angle=0.1, plastic_rate=1.0), "plasticity needs"),
+        (dict(pinned=np.arange(16) < 4, pin_track=([0.0, 0.0], np.zeros((2, 4, 3)))), "strictly increasing"),
+        (dict(pinned=np.arange(16) < 4, pin_track=([0.0], np.zeros((1, 3, 3)))), "positions must have shape"),
+        (dict(pinned=np.arange(16) < 4, pin_track=([], np.zeros((0, 4, 3)))), "at least one time"),
+        (dict(pinned=np.arange(16) < 4, pin_track="up"), "pair"),
+        (dict(pinned=np.arange(16) < 4, pin_track=([0.0], np.full((1, 4, 3), np.nan))), "NaN"),
+        (dict(initial_velocities=np.full((16, 3), np.inf)), "NaN or infinite"),
+    ]
+
+
+@pytest.mark.parametrize("changes, message", _bad_inputs(), ids=lambda c: str(c)[:40] if isinstance(c, str) else None)
+def test_each_bad_input_is_refused_with_its_sentence(changes, message):
+    """Every refusal of ShellSimulation's checks says what is wrong (``ShellInputError``, a ``ValueError``) and
+    builds nothing."""
+    v, f = sheet(4)
+    kwargs = dict(rest_vertices=v, faces=f, material=SOFT)
+    kwargs.update(changes)
+    rest, faces = kwargs.pop("rest_vertices"), kwargs.pop("faces")
+    with pytest.raises(ShellInputError, match=message):
+        ShellSimulation(rest, faces, **kwargs)
+
+
+def test_set_rest_angles_needs_hinges():
+    v, f = sheet(4)
+    sim = ShellSimulation(v, f, material=SOFT, energy=ShellEnergy([EdgeSpringMembrane(v, f, 50.0)]))
+    with pytest.raises(ShellInputError, match="no hinges"):
+        sim.set_rest_angles(np.zeros(3))
+
+
 def test_best_rotation_recovers_a_rigid_motion():
     v, f = _curved_shell(5)
     q, r = np.linalg.qr(np.random.default_rng(4).standard_normal((3, 3)))
