@@ -336,6 +336,21 @@ def test_set_rest_angles_moves_the_equilibrium():
         ds.set_rest_angles(np.zeros(3))
 
 
+def test_set_rest_angles_renews_the_course_forms_cubic_term():
+    """The literal course form (``plate_matrix='COURSE'``: ½xᵀQ̄x plus the cubic term of eq. 8) under plasticity:
+    new rest angles give the cubic coefficients 3λ̄β̄ sin θ̄ / Ā of those angles, and its gradient and Hessian
+    still match central differences."""
+    rest, f, x = _random_shapes(6)
+    cs = CubicShellBending(rest, f, 1.0, plate_matrix="COURSE")
+    new = cs.rest_angles + 0.2 * np.random.default_rng(6).standard_normal(len(cs.rest_angles))
+    before = cs.energy(x)
+    cs.set_rest_angles(new)
+    assert np.allclose(cs.cubic_coefficients, 3.0 / cs.rest_areas * cs.rest_beta * np.sin(wrap_angle(new)), rtol=1e-14)
+    assert cs.energy(x) != before
+    assert _rel(cs.gradient(x), _fd_gradient(cs.energy, x)) < 1e-6
+    assert _rel(cs.hessian(x).toarray(), _fd_hessian(cs.gradient, x)) < 1e-5
+
+
 def test_rest_hessians_are_the_hessians_at_rest_and_psd():
     rest, f, _ = _random_shapes(9)
     ds = DiscreteShellBending(rest, f, 1.0)
