@@ -228,6 +228,44 @@ def test_animated_collider_lifts_the_sheet():
         ShellSimulation(v, f, material=SOFT, colliders=plate, collider_track=(times, track[:, :3]))
 
 
+@pytest.mark.parametrize("integrator", ["NEWMARK", "BACKWARD_EULER"])
+def test_a_sheet_whose_support_drops_away_falls_freely(integrator):
+    """A sheet resting on a plate that, after a twelfth of a second, drops away faster than gravity: its first
+    steps are in contact (backward Euler with the contact's Jacobian in its factor), the later ones not (the
+    scheme's own solver on its constant factor), and the sheet falls freely, flat, each step the integrator's own
+    exact recursion for a constant force to the Newton tolerance (from the state after the first free
+    step, whose Newmark trapezoid still averages the supported a = 0 with the free a = −g): Newmark
+    z' = z + h v − g h²/2, v' = v − g h; backward Euler v' = v − g h, z' = z + h v'."""
+    plate_v = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+    plate = ShellColliders(plate_v, [[0, 1, 2], [0, 2, 3]], thickness=0.0)
+    times = np.array([0.0, 1 / 12, 1 / 12 + 0.1])
+    track = np.stack([plate_v, plate_v, plate_v - [0, 0, 2.0]])  # 2 m in 0.1 s: far faster than the sheet falls
+    v, f = sheet(5, 0.5, z=0.003, centre=True)
+    h = 1 / 48
+    sim = ShellSimulation(v, f, material=SOFT, colliders=plate, collider_track=(times, track),
+                          collision_thickness=0.003, frame_dt=h, substeps=1, integrator=integrator)
+    free_from, states, held_contact = None, [], False
+    for k in range(14):
+        contacts = sim.stats["contacts_in_solve"]
+        sim.step()
+        held_contact |= sim.damped_solver._contact_factor
+        if sim.stats["contacts_in_solve"] == contacts and free_from is None and k > 0:
+            free_from = k  # this step had no contact
+        states.append((sim.x.copy(), sim.v.copy()))
+    assert held_contact and free_from is not None and free_from >= 3
+    g, L = 9.81, sim.length_scale
+    z, vz = states[free_from][0][:, 2], states[free_from][1][:, 2]
+    for x, _ in states[free_from + 1:]:
+        if integrator == "NEWMARK":
+            z, vz = z + h * vz - 0.5 * g * h * h, vz - g * h
+        else:
+            vz = vz - g * h
+            z = z + h * vz
+        assert np.abs(x[:, 2] - z).max() <= 1e-7 * L
+        assert np.ptp(x[:, 2]) <= 1e-7 * L
+    assert states[-1][0][:, 2].max() < -0.05  # it left the plate's old place: it fell
+
+
 def test_self_collision_keeps_a_folded_sheet_from_passing_through_itself():
     """A strip folded over itself (the upper half 10 cm above the pinned lower half, joined by one
     vertical row of edges at their rest length) falls under gravity: without self-collision it passes
