@@ -366,6 +366,27 @@ def test_constant_and_exact_jacobian_reach_the_same_steps():
     assert runs["CONSTANT"][1]["jacobian_refactorisations"] < 0.6 * runs["EXACT"][1]["jacobian_refactorisations"]
 
 
+def test_with_hinge_damping_constant_and_exact_jacobian_reach_the_same_steps():
+    """The same opening, spinning shell with Rayleigh hinge damping (c_θ = 2e-4 N·m·s): the exact Jacobian and
+    the constant one's refreshes both carry its matrix c_v h c_θ Σ∇θ∇θᵀ, and both reach the same steps; the
+    damping takes energy out."""
+    v, f = _curved_shell()
+    energy = lambda: ShellEnergy([EdgeSpringMembrane(v, f, 30.0), CubicShellBending(v, f, 5e-3)])  # noqa: E731
+    x0 = _curved_shell(r=0.45)[0]
+    spin = np.cross([0.0, 2.0, 0.5], x0 - x0.mean(axis=0))
+    runs = {}
+    for jac, damping in (("CONSTANT", 2e-4), ("EXACT", 2e-4), ("CONSTANT", 0.0)):
+        sim = ShellSimulation(v, f, material=SOFT, energy=energy(), initial_vertices=x0, initial_velocities=spin,
+                              jacobian=jac, frame_dt=1 / 24, substeps=2, newton_tol=1e-11, bending_damping=damping,
+                              gravity=(0, 0, 0))
+        runs[jac, damping] = (list(sim.iter_frames(8))[-1], dict(sim.stats), sim.kinetic_energy() + sim.potential_energy())
+    const, exact, undamped = runs["CONSTANT", 2e-4], runs["EXACT", 2e-4], runs["CONSTANT", 0.0]
+    assert np.abs(const[0] - exact[0]).max() <= 1e-8
+    assert const[1]["unconverged_steps"] == 0 and exact[1]["unconverged_steps"] == 0
+    assert const[1]["jacobian_refactorisations"] > 0  # it refreshed (with the damping matrix)
+    assert const[2] < undamped[2]
+
+
 def test_quasi_newton_pairs_reach_the_same_steps_in_fewer_iterations():
     """The L-BFGS correction of the kept factor (ImplicitSolver.quasi_newton_memory) changes the path, not
     the converged step: the springing, spinning shell of the test above with and without it."""
