@@ -415,6 +415,81 @@ def test_delaunay_energy_converges_with_valid_triangles():
     assert not bad_triangles(res.triangulation.faces, z).any()  # the intrinsic triangulation lays out valid
 
 
+def test_mean_value_weights_are_positive_with_linear_precision():
+    """Floater's mean-value weights: positive on every edge, and on a planar mesh each interior vertex is the
+    weighted mean of its neighbours, Σ_j w_ij (p_j − p_i) = 0 (linear precision) — on an irregular grid too."""
+    from solvers.conformal.repair import mean_value_weights
+    from solvers.conformal.topology import boundary_halfedges
+
+    v, f = grid_disk(8, 1.0)
+    rng = np.random.default_rng(2)
+    interior = np.ones(len(v), bool)
+    interior[boundary_halfedges(f).ravel()] = False
+    v[interior, :2] += 0.03 * rng.uniform(-1, 1, (interior.sum(), 2))
+    W = mean_value_weights(v, f)
+    assert W.nnz and W.data.min() > 0
+    assert ((W > 0) != (W.T > 0)).nnz == 0  # the same neighbours both ways
+    residual = W @ v - np.asarray(W.sum(axis=1)).ravel()[:, None] * v
+    assert np.abs(residual[interior]).max() <= 1e-12
+
+
+def _folded_grid():
+    """A 10 × 10 grid disk laid out as itself with a 5 × 5 block of interior vertices turned by 180° about its
+    centre: a fold of 16 triangles."""
+    v, f = grid_disk(10, 1.0)
+    z = v[:, 0] + 1j * v[:, 1]
+    block = np.array([i * 11 + j for i in range(3, 8) for j in range(3, 8)])
+    z[block] = 2 * z[block].mean() - z[block]
+    return v, f, z
+
+
+def _without_star_projection(monkeypatch):
+    """Stage 1 of the repair (projection into the stars' kernels) made to fail, as on folds whose stars have no
+    kernel, so that the later stages run."""
+    import solvers.conformal.repair as repair
+
+    monkeypatch.setattr(repair, "_kernel_projection", lambda faces, z, movable, **kw: z.copy())
+
+
+def test_repair_resolves_a_fold_by_a_mean_value_region_solve(monkeypatch):
+    """Where projecting into the stars does not unfold it, the mean-value (Tutte) re-solve of a region grown
+    around the fold does, holding the boundary and every vertex outside the region in place."""
+    from solvers.conformal.topology import boundary_halfedges
+
+    v, f, z = _folded_grid()
+    z1, rep1 = repair_uv(v, f, z)
+    assert rep1.bad_after == 0 and bad_triangles(f, z1).sum() == 0  # the star projection alone does it here
+    _without_star_projection(monkeypatch)
+    z2, rep = repair_uv(v, f, z)
+    assert rep.bad_before == bad_triangles(f, z).sum() >= 8 and not rep.fallback and rep.rings >= 1
+    assert bad_triangles(f, z2).sum() == 0
+    boundary = np.unique(boundary_halfedges(f).ravel())
+    assert np.array_equal(z2[boundary], z[boundary])
+    moved = np.abs(z2 - z) > 0
+    assert 0 < moved.sum() <= rep.moved_vertices  # (a freed vertex may stay where it was)
+    assert rep.max_displacement == pytest.approx(np.abs(z2 - z).max())
+    assert "0 left" in rep.describe()
+
+
+def test_repair_falls_back_to_a_circle_tutte_embedding(monkeypatch):
+    """With no region growth allowed (max_rings=0) after the stars failed, the island is re-embedded with its
+    boundary on a circle of its own perimeter, spaced by arc length (Floater 1997: injective for a disk) — no
+    bad triangle, reported."""
+    from solvers.conformal.topology import boundary_loops
+
+    v, f, z = _folded_grid()
+    _without_star_projection(monkeypatch)
+    z2, rep = repair_uv(v, f, z, max_rings=0)
+    assert rep.fallback and rep.rings == -1 and rep.bad_after == 0 and rep.moved_vertices == len(z)
+    assert bad_triangles(f, z2).sum() == 0
+    loop = max(boundary_loops(f), key=len)
+    perimeter = np.abs(z[np.roll(loop, -1)] - z[loop]).sum()
+    assert np.allclose(np.abs(z2[loop] - z2[loop].mean()), perimeter / (2 * np.pi), rtol=1e-9)
+    steps = np.abs(z2[np.roll(loop, -1)] - z2[loop])
+    assert np.allclose(steps / steps.sum(), np.abs(z[np.roll(loop, -1)] - z[loop]) / perimeter, atol=1e-3)
+    assert "circle-boundary Tutte fallback" in rep.describe()
+
+
 def test_repair_unfolds_a_flipped_vertex():
     v, f = grid_disk(8, 1.0)
     z = v[:, 0] + 1j * v[:, 1]
