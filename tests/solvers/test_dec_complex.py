@@ -107,22 +107,8 @@ def test_dd_is_exactly_zero(maker):
 # ---------------------------------------------------------------- topology
 
 
-@pytest.mark.parametrize(
-    "name, expected",
-    [
-        ("icosphere", [1, 0, 1]),
-        ("surface torus", [1, 2, 1]),
-        ("periodic torus", [1, 2, 1]),
-        ("sphere with two holes", [1, 1, 0]),
-        ("sphere with three holes", [1, 2, 0]),
-        ("disk", [1, 0, 0]),
-        ("ball", [1, 0, 0, 0]),
-        ("solid torus", [1, 1, 0, 0]),
-        ("ball with void", [1, 0, 1, 0]),
-        ("two tunnels", [1, 2, 0, 0]),
-    ],
-)
-def test_betti_numbers_combinatorial_and_gf2(name, expected):
+def _named_complex(name):
+    """The complexes of the topology tests, by name."""
     if name == "icosphere":
         s = trimesh.creation.icosphere(2)
         cx = SimplicialComplex.from_faces(s.faces, s.vertices)
@@ -148,11 +134,59 @@ def test_betti_numbers_combinatorial_and_gf2(name, expected):
         cx = SimplicialComplex.from_tets(*ball_with_void())
     else:
         cx = SimplicialComplex.from_tets(*two_tunnels())
+    return cx
+
+
+@pytest.mark.parametrize(
+    "name, expected",
+    [
+        ("icosphere", [1, 0, 1]),
+        ("surface torus", [1, 2, 1]),
+        ("periodic torus", [1, 2, 1]),
+        ("sphere with two holes", [1, 1, 0]),
+        ("sphere with three holes", [1, 2, 0]),
+        ("disk", [1, 0, 0]),
+        ("ball", [1, 0, 0, 0]),
+        ("solid torus", [1, 1, 0, 0]),
+        ("ball with void", [1, 0, 1, 0]),
+        ("two tunnels", [1, 2, 0, 0]),
+    ],
+)
+def test_betti_numbers_combinatorial_and_gf2(name, expected):
+    cx = _named_complex(name)
     assert cx.betti_numbers == expected
     assert betti_numbers_gf2(cx) == expected
     c = cx.counts
     assert cx.euler_characteristic == sum((-1) ** k * c[k] for k in range(len(c)))
     assert cx.euler_characteristic == sum((-1) ** k * b for k, b in enumerate(expected))
+
+
+@pytest.mark.parametrize(
+    "name, boundaries, genus",
+    [
+        ("icosphere", 0, 0),
+        ("surface torus", 0, 1),
+        ("periodic torus", 0, 1),
+        ("sphere with two holes", 2, 0),
+        ("sphere with three holes", 3, 0),
+        ("disk", 1, 0),
+        ("ball", 1, None),
+        ("solid torus", 1, None),
+        ("ball with void", 2, None),
+        ("two tunnels", 1, None),
+    ],
+)
+def test_boundary_components_and_genus(name, boundaries, genus):
+    """Boundary loops of a surface (closed boundary surfaces of a tet mesh) and a surface's genus from
+    χ = 2 − 2g − b per component; genus is for surfaces only."""
+    cx = _named_complex(name)
+    assert cx.boundary_components == boundaries
+    if genus is None:
+        with pytest.raises(AttributeError, match="surfaces only"):
+            cx.genus
+    else:
+        assert cx.genus == genus
+        assert cx.euler_characteristic == 2 * cx.n_components - 2 * genus - boundaries
 
 
 def test_boundary_of_tet_meshes_is_a_closed_outward_surface():
