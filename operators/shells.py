@@ -345,9 +345,9 @@ def _wind_warnings(obj_name, fields, area_density):
     return out
 
 
-def _wind_fields(scene, named=False):
-    """Every Wind force field of the scene as solver ``WindField`` objects (world space, at the current frame);
-    ``named``: ``(object name, WindField)`` pairs."""
+def _wind_fields(scene):
+    """Every Wind force field of the scene as ``(object name, WindField)`` pairs (world space, at the current
+    frame)."""
     out = []
     for o in scene.objects:
         fld = getattr(o, "field", None)
@@ -363,7 +363,7 @@ def _wind_fields(scene, named=False):
         w = shells.WindField(strength=float(fld.strength), direction=tuple(d / norm), location=tuple(mw[:3, 3]),
                              shape="PLANE", noise=float(fld.noise), flow=float(fld.flow),
                              seed=int(getattr(fld, "seed", 0)))
-        out.append((o.name, w) if named else w)
+        out.append((o.name, w))
     return out
 
 
@@ -553,7 +553,7 @@ def build_simulation(context, obj, frames=None, exclude=()):
 
     # ---- environment
     gravity = tuple(scene.gravity) if scene.use_gravity else (0.0, 0.0, 0.0)
-    named_winds = _wind_fields(scene, named=True) if s.use_wind else []
+    named_winds = _wind_fields(scene) if s.use_wind else []
     wind = tuple(w for _, w in named_winds)
     warnings.extend(_wind_warnings(obj.name, named_winds, s.area_density))
     colliders, collider_track = (None, None)
