@@ -20,8 +20,12 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
    from equilibrium (the elastic part of ``a_0`` would move a vertex by more than a tenth of the mean edge
    in the predictor, e.g. a flat start with a curved rest shape: Newmark's predictor is then folded over
    and Newton does not converge), and the retry of a Newmark step whose Newton iteration did not
-   converge (left with a residual displacement ``max|G_i|/m_i`` above ``1e-5 L``). Backward Euler
-   leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps that follow;
+   converge (left with a residual displacement ``max|G_i|/m_i`` above ``1e-5 L``). After such a retry
+   the next 1, 2, 4, … (at most ``newmark_retry_skip`` = 8) steps, doubling with each retry in a row, go
+   to backward Euler directly (``stats['newmark_skipped_steps']``); a Newmark step that converges resets
+   it (stiff cotton in wind fails the Newmark solve step after step: on the benchmark's 40 × 40 flag
+   1.29 → 0.63 s per frame). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
+   that follow;
 4. contact (:mod:`.contact`), ground plane and collider meshes: with an implicit integrator *inside* the
    step — a one-sided penalty on the distance to the nearest collider triangle (or the ground) and IPC's
    lagged, smoothed Coulomb friction potential are part of the incremental potential that Newton
@@ -187,6 +191,8 @@ class ShellSimulation:
     Attributes
     ----------
     x, v, a : ``(n, 3)`` state; ``time`` s; ``masses`` ``(n,)`` kg; ``stats`` dict of counters.
+    newmark_retry_skip : the most steps taken directly with backward Euler after Newmark steps that had
+        to be redone (module docstring, step 3); 0 tries Newmark on every step.
     """
 
     def __init__(self, rest_vertices, faces, *, initial_vertices=None, initial_velocities=None,
@@ -266,6 +272,11 @@ class ShellSimulation:
         self.linear_tolerance = _number(linear_tolerance, "linear_tolerance", 0.0)
         self.linear_max_iterations = int(_number(linear_max_iterations, "linear_max_iterations", 0))
         self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
+        # after a Newmark step had to be redone with backward Euler, the next steps go to backward Euler
+        # directly: 1, then 2, 4, … up to this many after each further failure in a row (stiff cloth in
+        # motion fails the Newmark solve step after step); a Newmark step that converges resets it
+        self.newmark_retry_skip = 8
+        self._newmark_skip = self._newmark_backoff = 0
         self.contact_stiffness = _number(contact_stiffness, "contact_stiffness", 0.0, strictly=True)
         self.friction_velocity = _number(friction_velocity, "friction_velocity", 0.0, strictly=True)
         self.plastic_yield_angle = None if plastic_yield_angle is None else _number(
@@ -336,7 +347,7 @@ class ShellSimulation:
                       "jacobian_refactorisations": 0, "unconverged_steps": 0, "collisions_resolved": 0,
                       "ground_contacts": 0, "self_collisions_resolved": 0, "plastic_hinges": 0,
                       "contacts_in_solve": 0, "contact_fallbacks": 0, "backward_euler_steps": 0,
-                      "linear_iterations": 0, "linear_direct_fallbacks": 0}
+                      "linear_iterations": 0, "linear_direct_fallbacks": 0, "newmark_skipped_steps": 0}
         rest_damping = None
         if self.bending is not None and self.bending_damping > 0:
             _, g, ids = self.bending.hinge_angle_gradients(rest)
@@ -482,11 +493,20 @@ class ShellSimulation:
                 contact = self._contact_potential(x0, guess)
             damped = contact is not None or (self.stats["steps"] == 0 and self._stiff_start(a0, h))
             iterations = refac = 0
-            if not damped:
+            if not damped and self._newmark_skip > 0 and self.damped_solver is not self.solver:
+                self._newmark_skip -= 1  # the last Newmark solve failed: this step directly with backward Euler
+                self.stats["newmark_skipped_steps"] += 1
+                damped = True
+            elif not damped:
                 res = self.solver.solve(x_hat, v_hat, guess, v_pinned, external)
                 iterations, refac = res.iterations, res.refactorisations
                 damped = (not res.converged and self.damped_solver is not self.solver
                           and self._residual_displacement(res, x_hat, external) > self.retry_tol * self.length_scale)
+                if damped:
+                    self._newmark_backoff = min(2 * self._newmark_backoff or 1, self.newmark_retry_skip)
+                    self._newmark_skip = self._newmark_backoff
+                else:
+                    self._newmark_backoff = 0
             if damped:  # backward Euler: contact, a stiff start, or a Newmark step that did not converge
                 x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
                 guess = x0 + h * v0

@@ -585,7 +585,7 @@ def test_steps_that_did_not_converge_are_reported(scene, capfd):
     assert found, text[-2000:]
     assert 1 <= int(found.group(1)) <= int(found.group(2)) == 12
     assert "Linearly Implicit" in text and "Jacobian › Exact" in text
-    s.jacobian = "EXACT"  # the first advice: full Newton converges on stiff cotton
+    s.jacobian = "EXACT"  # full Newton converges on cotton hanging in still air
     capfd.readouterr()
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
     out = capfd.readouterr()
@@ -596,3 +596,13 @@ def test_steps_that_did_not_converge_are_reported(scene, capfd):
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
     out = capfd.readouterr()
     assert "stopped before Newton converged" not in out.out + out.err
+    # in a gusty wind full Newton costs 2–4× more per substep and still stops short: not suggested there
+    s.integrator = "NEWMARK"
+    wind = _wind_field(scene, (-1.0, 0.0, 0.5), (0.0, np.pi / 2, 0.5), 20.0)
+    wind.field.noise, wind.field.seed = 0.5, 1
+    capfd.readouterr()
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    out = capfd.readouterr()
+    text = out.out + out.err
+    assert re.search(r"Hanging: \d+ of 12 substeps stopped before Newton converged \(Newmark\)", text), text[-2000:]
+    assert "Linearly Implicit" in text and "Jacobian › Exact" not in text

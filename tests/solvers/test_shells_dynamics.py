@@ -429,6 +429,64 @@ def test_constant_jacobian_falls_back_to_the_exact_one_when_newton_stalls():
     assert np.abs(ref.x - sim.x).max() < 1e-5
 
 
+def _cotton_flag_in_wind(skip):
+    """A 12 × 12 cotton flag (1 m) pinned along its pole in a gusty wind (the benchmark's kind of scene, where
+    the Newmark solve fails again and again), Newmark at 2 substeps; records each solver's calls by step."""
+    from solvers.shells import MATERIAL_PRESETS
+
+    v, f = sheet(12, 1.0)
+    x0 = np.c_[v[:, 0], np.zeros(len(v)), 1.0 - v[:, 1]]
+    wind = [WindField(strength=20.0, direction=np.array([np.cos(0.5), np.sin(0.5), 0.0]), noise=0.5, seed=1)]
+    sim = ShellSimulation(x0, f, material=MATERIAL_PRESETS["COTTON"], pinned=x0[:, 0] == 0.0, wind=wind,
+                          frame_dt=1 / 24, substeps=2, air_damping=0.1)
+    sim.newmark_retry_skip = skip
+    calls = {"NEWMARK": [], "BACKWARD_EULER": []}
+    for key, solver in (("NEWMARK", sim.solver), ("BACKWARD_EULER", sim.damped_solver)):
+        def recorded(*args, _solve=solver.solve, _key=key, **kwargs):
+            calls[_key].append(sim.stats["steps"])  # the index of the step being taken
+            return _solve(*args, **kwargs)
+        solver.solve = recorded
+    for _ in range(24):
+        sim.step()
+    return sim, calls, x0
+
+
+def test_failed_newmark_steps_back_off_to_backward_euler():
+    """After a Newmark step had to be redone with backward Euler, the next 1, 2, 4, 8 (at most
+    ``newmark_retry_skip``) steps go to backward Euler directly, doubling with each failure in a row; a
+    Newmark step that converges resets it. Without it (``newmark_retry_skip = 0``) every step pays for a
+    Newmark solve that fails first (measured on the benchmark's 40 × 40 flag: 1.29 → 0.63 s per frame)."""
+    sim, calls, x0 = _cotton_flag_in_wind(8)
+    attempts, damped = calls["NEWMARK"], set(calls["BACKWARD_EULER"])
+    assert len(set(attempts)) == len(attempts)
+    steps = sim.stats["steps"]
+    skip = backoff = 0
+    longest = resets = 0
+    for s in range(steps):
+        if skip:
+            assert s not in attempts and s in damped, s
+            skip -= 1
+            continue
+        assert s in attempts, s
+        if s in damped:  # retried with backward Euler
+            backoff = min(2 * backoff or 1, 8)
+            skip = backoff
+            longest = max(longest, backoff)
+        else:
+            resets += backoff > 0
+            backoff = 0
+    assert longest == 8 and resets >= 1  # the schedule was exercised: doubled to its cap, and reset
+    assert sim.stats["newmark_skipped_steps"] == steps - len(attempts)
+    assert sim.stats["backward_euler_steps"] == len(damped)
+    # off: every step tries Newmark first, at more Newton iterations in all
+    plain, plain_calls, _ = _cotton_flag_in_wind(0)
+    assert plain_calls["NEWMARK"] == list(range(steps)) and plain.stats["newmark_skipped_steps"] == 0
+    assert sim.stats["newton_iterations"] < plain.stats["newton_iterations"]
+    for run in (sim, plain):
+        assert np.isfinite(run.x).all()
+        assert np.array_equal(run.x[run.pinned_index], x0[run.pinned_index])
+
+
 def test_explicit_needs_a_small_step_and_reports_blow_up():
     v, f = sheet(6)
     stiff = ShellMaterial.from_rigidities(0.1, 1e-4, 2e3, 0.3)
