@@ -179,7 +179,8 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
                             description="Shear modulus relative to Young's modulus (dimensionless; isotropic 1/(2(1+ν)) ≈ "
                                         "0.385): low values (cloth ~0.05) make diagonal bending and twisting easy (ch. 5 §4)")
     integrator: EnumProperty(name="Integrator", default="NEWMARK", items=[
-        ("NEWMARK", "Newmark", "Newmark β = ¼, γ = ½ (trapezoidal, energy-faithful, implicit)"),
+        ("NEWMARK", "Newmark", "Newmark β = ¼, γ = ½ (trapezoidal, energy-faithful, implicit): a Newton solve per "
+         "substep, slow for stiff cloth such as cotton (Linearly Implicit was 20–35× faster on a cotton flag)"),
         ("BACKWARD_EULER", "Backward Euler", "Implicit Euler: very stable, damps motion"),
         ("EXPLICIT", "Explicit", "Newmark β = 0 (central differences): cheap steps, needs many substeps for stiff sheets"),
         ("LINEARLY_IMPLICIT", "Linearly Implicit (fast)",
@@ -190,7 +191,8 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
     jacobian: EnumProperty(name="Jacobian", default="CONSTANT", items=[
         ("CONSTANT", "Constant", "Inexact Newton with the prefactored rest Jacobian (ch. 5 §6): fast"),
         ("EXACT", "Exact", "Newton with the exact Jacobian every iteration: robust for very large deformations "
-         "and for stiff cloth (cotton converges in a few iterations per step where the constant one stalls)"),
+         "and for stiff cloth hanging in still air (cotton converges in a few iterations per step where the "
+         "constant one stalls); in wind it costs 2–4× more per substep"),
     ], description="Jacobian used by the implicit solves")
     substeps: IntProperty(name="Substeps", default=2, min=1, max=1000,
                           description="Time steps per frame (count); more for stiff materials, fast motion or thin colliders")
