@@ -38,14 +38,15 @@ this run and a run with 4× the substeps, over the sheet size (1 m); the
 issue's bar is ≤ 0.01. ``perturbation_deviation``: the same measure between this
 run and one whose initial vertices were moved by 1e-7 m at random (the same
 substeps) — how far the scene itself amplifies a difference far below any
-integrator's error by the last frame. ``blender_converged_deviation``: the same
-criterion for Blender's cloth, its last frame at quality 5 against quality 20
-(4× its steps per frame). Where it is above 0.01, any integration
+integrator's error by the last frame: where it is above 0.01, any integration
 error above 1e-7 m grows at least as far, so no practical substep count makes
 the 4×-substep comparison agree within 1 % (measured at 2 substeps: a
 1,600-vertex cotton flag 0.035 and drape 0.24 — the flag's sheet buckles into
 mesh-scale wrinkles where gravity compresses it, the drape's contacts are
-caught a substep apart).
+caught a substep apart). ``blender_converged_deviation``: the same
+criterion for Blender's cloth, its last frame at quality 5 against quality 20
+(4× its steps per frame), and ``blender_fine_converged_deviation`` quality 20
+against 80 (16×): whether more steps would ever bring Blender's cloth within 1 %.
 
 Prints one JSON object as the last line.
 """
@@ -206,7 +207,7 @@ def main():
         objs["DDGShell"].ddg_shell.integrator = args.integrator
     substeps = args.substeps or objs["DDGShell"].ddg_shell.substeps
     load_before = os.getloadavg()[0]
-    blender_deviation = None
+    blender_deviation = blender_fine_deviation = None
     quality = cloth.settings.quality
     blender_runs, ours_runs = [], []
     x = co_blender = None
@@ -225,8 +226,12 @@ def main():
         # Blender's cloth under the same criterion: its quality (steps per frame) ×4
         cloth.settings.quality = 4 * quality
         _, co_fine = time_blender(scene, objs["BlenderCloth"], args.frames)
-        cloth.settings.quality = quality
         blender_deviation = float(np.linalg.norm(co_blender - co_fine, axis=1).max() / SIZE)
+        # and once more ×4: whether more steps per frame would ever bring Blender's cloth within 1 %
+        cloth.settings.quality = 16 * quality
+        _, co_finer = time_blender(scene, objs["BlenderCloth"], args.frames)
+        cloth.settings.quality = quality
+        blender_fine_deviation = float(np.linalg.norm(co_fine - co_finer, axis=1).max() / SIZE)
     blender_ms = min(blender_runs) if blender_runs else None
     ours_ms = min(ours_runs)
     _, x_fine, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, 4 * substeps)
@@ -248,6 +253,7 @@ def main():
         "blender_version": bpy.app.version_string,
         "blender_cloth_quality": quality,
         "blender_converged_deviation": None if blender_deviation is None else round(blender_deviation, 5),
+        "blender_fine_converged_deviation": None if blender_fine_deviation is None else round(blender_fine_deviation, 5),
         "model": objs["DDGShell"].ddg_shell.model,
         "integrator": objs["DDGShell"].ddg_shell.integrator,
         "loadavg_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
