@@ -22,7 +22,7 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
    and Newton does not converge), and the retry of a Newmark step whose Newton iteration did not
    converge (left with a residual displacement ``max|G_i|/m_i`` above ``1e-5 L``). After such a retry
    the next 1, 2, 4, … (at most ``newmark_retry_skip`` = 8) steps, doubling with each retry in a row, go
-   to backward Euler directly (``stats['newmark_skipped_steps']``); a Newmark step that converges resets
+   to backward Euler directly (``stats['newmark_skipped_steps']``); a Newmark step that is kept resets
    it (stiff cotton in wind fails the Newmark solve step after step: on the benchmark's 40 × 40 flag
    1.29 → 0.63 s per frame). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
    that follow;
@@ -274,7 +274,7 @@ class ShellSimulation:
         self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
         # after a Newmark step had to be redone with backward Euler, the next steps go to backward Euler
         # directly: 1, then 2, 4, … up to this many after each further failure in a row (stiff cloth in
-        # motion fails the Newmark solve step after step); a Newmark step that converges resets it
+        # motion fails the Newmark solve step after step); a Newmark step that is kept resets it
         self.newmark_retry_skip = 8
         self._newmark_skip = self._newmark_backoff = 0
         self.contact_stiffness = _number(contact_stiffness, "contact_stiffness", 0.0, strictly=True)

@@ -454,8 +454,9 @@ def _cotton_flag_in_wind(skip):
 def test_failed_newmark_steps_back_off_to_backward_euler():
     """After a Newmark step had to be redone with backward Euler, the next 1, 2, 4, 8 (at most
     ``newmark_retry_skip``) steps go to backward Euler directly, doubling with each failure in a row; a
-    Newmark step that converges resets it. Without it (``newmark_retry_skip = 0``) every step pays for a
-    Newmark solve that fails first (measured on the benchmark's 40 × 40 flag: 1.29 → 0.63 s per frame)."""
+    Newmark step that is kept (converged, or close enough not to be redone) resets it. Without it
+    (``newmark_retry_skip = 0``) every step pays for a Newmark solve that fails first (measured on the
+    benchmark's 40 × 40 flag: 1.29 → 0.63 s per frame)."""
     sim, calls, x0 = _cotton_flag_in_wind(8)
     attempts, damped = calls["NEWMARK"], set(calls["BACKWARD_EULER"])
     assert len(set(attempts)) == len(attempts)
