@@ -694,15 +694,16 @@ def convergence_reports(named_sims) -> list[tuple[str, str]]:
             if integrator == "LINEARLY_IMPLICIT":
                 hint = "more substeps"
             else:
-                hint = ("Integrator › Linearly Implicit (one linear solve per substep, made for stiff cloth), more "
-                        "substeps, or a softer material")
+                tries = ["Integrator › Linearly Implicit (one linear solve per substep, made for stiff cloth)",
+                         "more substeps", "a softer material"]
                 calm = not getattr(sim, "wind", ()) and not stats.get("contacts_in_solve", 0)
                 if getattr(sim, "jacobian", "EXACT") == "CONSTANT" and calm:
                     # measured (cotton, pinned along one edge, Newmark at 2 substeps, 24 steps): hanging in still air
                     # 16 × 16, the constant Jacobian 27 Newton iterations per step and 3 unconverged, the exact
                     # one 3 and none, 2.4× faster; in a gusty wind it does not pay (12 × 12: 1.7× slower, 2 → 1
                     # unconverged; 30 × 30: 4.4× slower, 22 → 5), nor in contact (a cotton drape, 11 vs 9 of 32)
-                    hint += ", or Jacobian › Exact (full Newton: cloth hanging in still air converges in a few iterations)"
+                    tries.append("Jacobian › Exact (full Newton: cloth hanging in still air converges in a few iterations)")
+                hint = ", ".join(tries[:-1]) + ", or " + tries[-1]
             out.append(("WARNING", f"{name}: {bad} of {steps} substeps stopped before Newton converged "
                                    f"({integrator.replace('_', ' ').title()}); those frames may be inaccurate — try {hint}"))
     return out
