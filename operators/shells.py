@@ -180,7 +180,7 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
                                         "0.385): low values (cloth ~0.05) make diagonal bending and twisting easy (ch. 5 §4)")
     integrator: EnumProperty(name="Integrator", default="NEWMARK", items=[
         ("NEWMARK", "Newmark", "Newmark β = ¼, γ = ½ (trapezoidal, energy-faithful, implicit): a Newton solve per "
-         "substep, slow for stiff cloth such as cotton (Linearly Implicit was 20–35× faster on a cotton flag)"),
+         "substep, slow for stiff cloth such as cotton (Linearly Implicit was 30–40× faster on a cotton flag at the same substeps)"),
         ("BACKWARD_EULER", "Backward Euler", "Implicit Euler: very stable, damps motion"),
         ("EXPLICIT", "Explicit", "Newmark β = 0 (central differences): cheap steps, needs many substeps for stiff sheets"),
         ("LINEARLY_IMPLICIT", "Linearly Implicit (fast)",

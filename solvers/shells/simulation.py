@@ -24,7 +24,7 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
    the next 1, 2, 4, … (at most ``newmark_retry_skip`` = 8) steps, doubling with each retry in a row, go
    to backward Euler directly (``stats['newmark_skipped_steps']``); a Newmark step that is kept resets
    it (stiff cotton in wind fails the Newmark solve step after step: on the benchmark's 40 × 40 flag
-   1.29 → 0.63 s per frame). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
+   22 % fewer Newton iterations and factorisations, 1.16 → 0.94 s per frame). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
    that follow;
 4. contact (:mod:`.contact`), ground plane and collider meshes: with an implicit integrator *inside* the
    step — a one-sided penalty on the distance to the nearest collider triangle (or the ground) and IPC's

@@ -456,7 +456,7 @@ def test_failed_newmark_steps_back_off_to_backward_euler():
     ``newmark_retry_skip``) steps go to backward Euler directly, doubling with each failure in a row; a
     Newmark step that is kept (converged, or close enough not to be redone) resets it. Without it
     (``newmark_retry_skip = 0``) every step pays for a Newmark solve that fails first (measured on the
-    benchmark's 40 × 40 flag: 1.29 → 0.63 s per frame)."""
+    benchmark's 40 × 40 flag: 22 % fewer Newton iterations, 1.16 → 0.94 s per frame)."""
     sim, calls, x0 = _cotton_flag_in_wind(8)
     attempts, damped = calls["NEWMARK"], set(calls["BACKWARD_EULER"])
     assert len(set(attempts)) == len(attempts)
