@@ -130,6 +130,8 @@ def spring_gauss_newton_hessian(term, x, compression="CLAMP") -> sp.csr_matrix:
     linearly implicit substep), or a boolean ``(k,)`` per spring (``True``: absolute)."""
     e, b = spring_gauss_newton_blocks(term, x, compression)
     blocks = np.concatenate([np.concatenate([b, -b], 2), np.concatenate([-b, b], 2)], 1)  # (k, 6, 6)
+    if hasattr(term, "_assemble"):  # the membrane's own kept pattern (one bincount instead of a COO sort)
+        return term._assemble(e, blocks)
     dof = np.concatenate([3 * e[:, :1] + np.arange(3), 3 * e[:, 1:] + np.arange(3)], 1)  # (k, 6)
     rows = np.repeat(dof, 6, axis=1).ravel()
     cols = np.tile(dof, (1, 6)).ravel()

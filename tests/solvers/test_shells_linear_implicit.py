@@ -545,6 +545,41 @@ def test_compressed_springs_at_a_collider_keep_a_transverse_stiffness():
         spring_gauss_newton_blocks(springs, x, "NONE")
 
 
+def test_spring_gauss_newton_hessian_on_the_membranes_kept_pattern():
+    """The clamped spring Hessian of a Newton refresh is summed on the membrane's own kept csr pattern (one
+    bincount); a spring term without one gets the same matrix from coordinates. Stretched everywhere it is
+    the exact Hessian; compressed springs lose exactly their negative transverse part."""
+    from solvers.shells.integrators import spring_gauss_newton_hessian
+    from solvers.shells.membrane import EdgeSpringMembrane
+
+    v, f = sheet(6, 1.0)
+    springs = EdgeSpringMembrane(v, f, 10.0)
+
+    class PlainSprings:  # the same springs, no assembler of their own
+        edges, rest_lengths, stiffness = springs.edges, springs.rest_lengths, springs.stiffness
+
+    rng = np.random.default_rng(3)
+    bent = v + 0.05 * rng.standard_normal(v.shape)
+    stretched = 1.5 * (v + 0.01 * rng.standard_normal(v.shape))
+
+    def lengths(x):
+        e = springs.edges
+        return np.linalg.norm(x[e[:, 1]] - x[e[:, 0]], axis=1)
+
+    assert (lengths(bent) < springs.rest_lengths).any() and (lengths(stretched) > springs.rest_lengths).all()
+    for x in (bent, stretched):
+        kept = spring_gauss_newton_hessian(springs, x)
+        plain = spring_gauss_newton_hessian(PlainSprings(), x)
+        assert isinstance(kept, sp.csr_matrix) and kept.shape == plain.shape == (3 * len(v), 3 * len(v))
+        assert abs(kept - plain).max() <= 1e-13 * abs(plain).max()
+        assert abs(kept - kept.T).max() <= 1e-13 * abs(plain).max()
+    exact = springs.hessian(stretched)
+    assert abs(spring_gauss_newton_hessian(springs, stretched) - exact).max() <= 1e-12 * abs(exact).max()
+    # on the mixed state the difference is the compressed springs' 2k(1 − |ē|/|e|)(I − êêᵀ), negative semidefinite
+    dropped = np.linalg.eigvalsh((springs.hessian(bent) - spring_gauss_newton_hessian(springs, bent)).toarray())
+    assert dropped.max() <= 1e-12 * abs(exact).max() and dropped.min() < -1e-3 * abs(exact).max()
+
+
 def test_a_released_contact_is_not_carried_deep_into_the_collider():
     """Cotton settling on a sphere: a contact released because its constraint pulled is free in the next
     substep, where its still-held neighbours' compressed springs, with no transverse stiffness in the step's
