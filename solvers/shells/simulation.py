@@ -24,8 +24,8 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
    the next 1, 2, 4, … (at most ``newmark_retry_skip`` = 8) steps, doubling with each retry in a row, go
    to backward Euler directly (``stats['newmark_skipped_steps']``); a Newmark step that is kept resets
    it (stiff cotton in wind fails the Newmark solve step after step: on the benchmark's 40 × 40 flag
-   22 % fewer Newton iterations and factorisations, 1.16 → 0.94 s per frame). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
-   that follow;
+   22 % fewer Newton iterations and factorisations, 1.16 → 0.94 s per frame). Backward Euler leaves
+   ``a = M⁻¹ f(x)`` consistent for the Newmark steps that follow;
 4. contact (:mod:`.contact`), ground plane and collider meshes: with an implicit integrator *inside* the
    step — a one-sided penalty on the distance to the nearest collider triangle (or the ground) and IPC's
    lagged, smoothed Coulomb friction potential are part of the incremental potential that Newton
@@ -493,7 +493,7 @@ class ShellSimulation:
                 contact = self._contact_potential(x0, guess)
             damped = contact is not None or (self.stats["steps"] == 0 and self._stiff_start(a0, h))
             iterations = refac = 0
-            if not damped and self._newmark_skip > 0 and self.damped_solver is not self.solver:
+            if not damped and self._newmark_skip:  # (only ever set where a separate backward Euler solver exists)
                 self._newmark_skip -= 1  # the last Newmark solve failed: this step directly with backward Euler
                 self.stats["newmark_skipped_steps"] += 1
                 damped = True
