@@ -31,7 +31,9 @@ operator builds from the scene (pins, wind fields, collision objects,
 cotton defaults, the scene's gravity) with *Integrator › Linearly Implicit*,
 the add-on's fast cloth mode (one sparse Cholesky per substep; the operator's
 default, energy-conserving Newmark is timed with ``--integrator NEWMARK`` —
-on stiff cotton its Newton loop costs 25–60× more) — then ``sim.step()`` per
+on stiff cotton its Newton solve fails at almost every substep, which the
+linearly implicit step then redoes: 50 ms per frame on the 1,600-vertex flag
+against 18–24 ms, where the Newton retries cost 0.56 s) — then ``sim.step()`` per
 frame, wall time per frame (writing shape keys excluded; Blender's time
 excludes drawing too). The JSON's ``integrator`` says which one ran. ``converged_deviation``: max vertex distance at the last frame between
 this run and a run with 4× the substeps, over the sheet size (1 m); the

@@ -180,7 +180,9 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
                                         "0.385): low values (cloth ~0.05) make diagonal bending and twisting easy (ch. 5 §4)")
     integrator: EnumProperty(name="Integrator", default="NEWMARK", items=[
         ("NEWMARK", "Newmark", "Newmark β = ¼, γ = ½ (trapezoidal, energy-faithful, implicit): a Newton solve per "
-         "substep, slow for stiff cloth such as cotton (Linearly Implicit was 30–40× faster on a cotton flag at the same substeps)"),
+         "substep; a substep where it does not converge (stiff cloth such as cotton in motion) is redone by the "
+         "linearly implicit step, damped (a cotton flag: 2–3× slower than Linearly Implicit, which takes every "
+         "substep that way)"),
         ("BACKWARD_EULER", "Backward Euler", "Implicit Euler: very stable, damps motion"),
         ("EXPLICIT", "Explicit", "Newmark β = 0 (central differences): cheap steps, needs many substeps for stiff sheets"),
         ("LINEARLY_IMPLICIT", "Linearly Implicit (fast)",
@@ -683,29 +685,46 @@ class OBJECT_OT_ddg_shell_bake(BakeOperatorMixin, bpy.types.Operator):
 
 
 def convergence_reports(named_sims) -> list[tuple[str, str]]:
-    """A warning per ``(object name, simulation)`` whose implicit steps stopped before Newton converged
-    (``stats['unconverged_steps']``): its frames are the last iterates, not the solution of the step."""
+    """A report per ``(object name, simulation)`` whose implicit steps fell short of Newton's solution.
+
+    ``stats['linear_fallback_steps']``: substeps redone by the linearly implicit step because the Newton
+    solve did not converge (complete steps, but first order and damped: a warning when more than a tenth of
+    the substeps, else for information); ``stats['unconverged_steps']``: substeps kept at Newton's last
+    iterate (a warning: those frames are not the solution of the step)."""
     out = []
     for name, sim in named_sims:
         stats = getattr(sim, "stats", None) or {}
-        steps, bad = int(stats.get("steps", 0)), int(stats.get("unconverged_steps", 0))
+        steps = int(stats.get("steps", 0))
+        bad, redone = int(stats.get("unconverged_steps", 0)), int(stats.get("linear_fallback_steps", 0))
+        integrator = sim.integrator  # the one that ran, not the panel's current setting
+        title = integrator.replace("_", " ").title()
+        calm = not getattr(sim, "wind", ()) and not stats.get("contacts_in_solve", 0)
+        exact = ("Jacobian › Exact (full Newton: cloth hanging in still air converges in a few iterations)"
+                 if getattr(sim, "jacobian", "EXACT") == "CONSTANT" and calm else None)
+        if redone:
+            # measured (40 × 40 cotton flag in wind, Newmark at 2 substeps): 45 of 46 substeps redone, 67 ms per
+            # frame against 25–32 ms with Integrator › Linearly Implicit, which takes every substep that way
+            tries = ["more substeps", "a softer material"] + ([exact] if exact else [])
+            out.append(("WARNING" if redone > 0.1 * steps else "INFO",
+                        f"{name}: {redone} of {steps} substeps were redone by the linearly implicit step (first "
+                        f"order, damped) where Newton did not converge ({title}); Integrator › Linearly Implicit "
+                        f"takes every substep that way, faster — or, for more of the {title} motion, try "
+                        + ", ".join(tries[:-1]) + " or " + tries[-1]))
         if bad:
-            integrator = sim.integrator  # the one that ran, not the panel's current setting
             if integrator == "LINEARLY_IMPLICIT":
                 hint = "more substeps"
             else:
                 tries = ["Integrator › Linearly Implicit (one linear solve per substep, made for stiff cloth)",
                          "more substeps", "a softer material"]
-                calm = not getattr(sim, "wind", ()) and not stats.get("contacts_in_solve", 0)
-                if getattr(sim, "jacobian", "EXACT") == "CONSTANT" and calm:
+                if exact:
                     # measured (cotton, pinned along one edge, Newmark at 2 substeps, 24 steps): hanging in still air
                     # 16 × 16, the constant Jacobian 27 Newton iterations per step and 3 unconverged, the exact
                     # one 3 and none, 2.4× faster; in a gusty wind it does not pay (12 × 12: 1.7× slower, 2 → 1
                     # unconverged; 30 × 30: 4.4× slower, 22 → 5), nor in contact (a cotton drape, 11 vs 9 of 32)
-                    tries.append("Jacobian › Exact (full Newton: cloth hanging in still air converges in a few iterations)")
+                    tries.append(exact)
                 hint = ", ".join(tries[:-1]) + ", or " + tries[-1]
             out.append(("WARNING", f"{name}: {bad} of {steps} substeps stopped before Newton converged "
-                                   f"({integrator.replace('_', ' ').title()}); those frames may be inaccurate — try {hint}"))
+                                   f"({title}); those frames may be inaccurate — try {hint}"))
     return out
 
 

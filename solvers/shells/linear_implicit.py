@@ -131,6 +131,12 @@ class LinearlyImplicitStepper:
         self.use_pcg = True  # False after repeated PCG failures: every later system is factorised whole
         self.pcg_failures = 0
 
+    def forget_contacts(self) -> None:
+        """Drop the lagged contact state (released and sticking vertices) of the previous substep: for a
+        stepper that did not take the previous substep (:class:`.simulation.ShellSimulation`'s fallback)."""
+        self._released = np.zeros(0, np.int64)
+        self._sticking = np.zeros(0, np.int64)
+
     def _setup(self, x0) -> None:
         """The vertex-block pattern (every pair of vertices sharing a face or a hinge stencil: all that
         springs, St. Venant–Kirchhoff, hinges, cubic shells and hinge damping couple), its edge (1-ring)

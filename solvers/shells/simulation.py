@@ -12,20 +12,31 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
 3. the integrator (:mod:`.integrators`): Newmark β = ¼, γ = ½ (ch. 4 §4) solved by inexact Newton with
    the constant prefactored Jacobian (ch. 5 §6.2), explicit Newmark (β = 0), or backward Euler. Air
    damping ``−c_air m_i v_i`` and hinge Rayleigh damping ``−c θ̇ ∇θ`` (ch. 4 §4) are implicit. With
-   Newmark, three kinds of step are taken with backward Euler instead (counted in
+   Newmark, two kinds of step are taken with backward Euler instead (counted in
    ``stats['backward_euler_steps']``): steps with contact (average acceleration has no numerical
    dissipation, so the stiff membrane modes a contact excites — ω h ≈ 40 for cotton at 48 steps/s — ring
    on and, through the spring nonlinearity, gain energy: measured 0.8 J → 300 J on a cotton drape; backward
-   Euler damps them like the inelastic contact it models), the first step when the initial state is far
+   Euler damps them like the inelastic contact it models), and the first step when the initial state is far
    from equilibrium (the elastic part of ``a_0`` would move a vertex by more than a tenth of the mean edge
    in the predictor, e.g. a flat start with a curved rest shape: Newmark's predictor is then folded over
-   and Newton does not converge), and the retry of a Newmark step whose Newton iteration did not
-   converge (left with a residual displacement ``max|G_i|/m_i`` above ``1e-5 L``). After such a retry
-   the next 1, 2, 4, … (at most ``newmark_retry_skip`` = 8) steps, doubling with each retry in a row, go
-   to backward Euler directly (``stats['newmark_skipped_steps']``); a Newmark step that is kept resets
-   it (stiff cotton in wind fails the Newmark solve step after step: on the benchmark's 40 × 40 flag
-   22 % fewer Newton iterations and factorisations, 1.16 → 0.94 s per frame). Backward Euler leaves
-   ``a = M⁻¹ f(x)`` consistent for the Newmark steps that follow;
+   and Newton does not converge). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
+   that follow. **Fallback.** A step without contact whose Newton solve stops unconverged with a residual
+   displacement ``max|G_i|/m_i`` above ``1e-5 L`` (stiff cotton in motion, whose nearly inextensible
+   membrane buckles into wrinkles the inexact Newton iteration creeps towards: on the benchmark's 40 × 40
+   flag in wind 45 of 46 Newmark steps) is redone by the linearly implicit backward Euler step of
+   :mod:`.linear_implicit` (``step_fallback='LINEARLY_IMPLICIT'``, the default: one factorisation, always
+   complete, first order and damped like that integrator; ``stats['linear_fallback_steps']``), or, with
+   ``step_fallback='BACKWARD_EULER'``, a failed Newmark step by backward Euler with Newton (which on cotton
+   mostly stops unconverged too). Steps with contact keep their backward Euler Newton result even
+   unconverged: on an 8 × 8 cotton sheet landing on a sphere the linear step stretched the membrane to
+   2.3 J of elastic energy where the unconverged Newton step held 0.015 J. After a step was redone the
+   next 1, 2, 4, … steps that could fall back, doubling with each failure in a row up to
+   ``fallback_skip_limit`` (32, or 8 for the backward Euler fallback), go to the fallback directly
+   (``stats['fallback_skipped_steps']``); a Newton step that is kept resets it. Measured on the
+   benchmark's 40 × 40 cotton flag, Newmark at 2 substeps, 24 frames: 1.0 s per frame with the backward
+   Euler fallback (2,449 Newton iterations, 45 steps unconverged) against 67 ms with the linear one (170,
+   none unconverged). Scenes whose Newton solves converge (the hat, the beams and the rubber tubes of
+   ``sample_scenes/``) bake bit for bit as before;
 4. contact (:mod:`.contact`), ground plane and collider meshes: with an implicit integrator *inside* the
    step — a one-sided penalty on the distance to the nearest collider triangle (or the ground) and IPC's
    lagged, smoothed Coulomb friction potential are part of the incremental potential that Newton
@@ -64,6 +75,7 @@ __all__ = ["ShellSimulation", "ShellInputError", "ShellSimulationError", "interp
 MODELS = ("CUBIC_SHELLS", "DISCRETE_SHELLS")
 MEMBRANES = ("SPRINGS", "STVK", "NONE")
 JACOBIANS = ("CONSTANT", "EXACT")
+STEP_FALLBACKS = ("LINEARLY_IMPLICIT", "BACKWARD_EULER")
 
 
 class ShellInputError(ValueError):
@@ -169,8 +181,9 @@ class ShellSimulation:
     implicit_contact : ground and collider contact inside the implicit solve (default; ``False`` = the
         projection after the step). ``contact_stiffness`` the penalty ``κ_i c_x h²/m_i`` (dimensionless);
         ``friction_velocity`` m/s the slip speed below which friction acts as static (IPC's ε_v);
-        ``contact_max_newton`` the iterations of a backward Euler step (contact, a stiff Newmark start, the
-        retry of an unconverged Newmark step), whose tolerance is ``max(newton_tol, 1e-6)``.
+        ``contact_max_newton`` the iterations of a backward Euler step (contact, a stiff Newmark start and,
+        with ``step_fallback='BACKWARD_EULER'``, the retry of an unconverged Newmark step), whose tolerance
+        is ``max(newton_tol, 1e-6)``.
     plastic_yield_angle : rad or ``None`` (no plasticity); ``plastic_rate`` 1/s.
     integrator : ``'NEWMARK'`` (β = ¼, γ = ½), ``'EXPLICIT'`` (β = 0, γ = ½), ``'BACKWARD_EULER'``, or
         ``'LINEARLY_IMPLICIT'`` (backward Euler with one Newton step on the current SPD Jacobian and contact
@@ -180,6 +193,9 @@ class ShellSimulation:
     frame_dt : s per frame; ``substeps`` inner steps per frame.
     newton_tol : Newton stops when ``max|Δx| ≤ newton_tol × L`` (``L`` the rest bounding-box diagonal).
     max_newton : iterations per step.
+    step_fallback : what redoes an implicit step whose Newton solve failed (module docstring, step 3):
+        ``'LINEARLY_IMPLICIT'`` (default; steps without contact) or ``'BACKWARD_EULER'`` (Newton; Newmark
+        steps only).
     linear_tolerance, linear_max_iterations : Linearly Implicit's linear solve (conjugate gradients on the
         edge-pattern factor, :meth:`.linear_implicit.LinearlyImplicitStepper._solve`) stops when its error
         estimate is ``≤ linear_tolerance`` of ``Δv`` (relative), or after ``linear_max_iterations`` and then
@@ -191,8 +207,8 @@ class ShellSimulation:
     Attributes
     ----------
     x, v, a : ``(n, 3)`` state; ``time`` s; ``masses`` ``(n,)`` kg; ``stats`` dict of counters.
-    newmark_retry_skip : the most steps taken directly with backward Euler after Newmark steps that had
-        to be redone (module docstring, step 3); 0 tries Newmark on every step.
+    fallback_skip_limit : the most steps taken directly by the fallback after Newton solves that failed
+        (module docstring, step 3); 0 tries Newton on every step.
     """
 
     def __init__(self, rest_vertices, faces, *, initial_vertices=None, initial_velocities=None,
@@ -203,7 +219,8 @@ class ShellSimulation:
                  plastic_yield_angle=None, plastic_rate=0.0, integrator="NEWMARK", jacobian="CONSTANT",
                  frame_dt=1.0 / 24.0, substeps=1, newton_tol=1e-8, max_newton=20, energy=None,
                  stall_ratio=0.9, implicit_contact=True, contact_stiffness=1.0e4, friction_velocity=4.0e-3,
-                 contact_max_newton=60, linear_tolerance=1e-3, linear_max_iterations=20):
+                 contact_max_newton=60, linear_tolerance=1e-3, linear_max_iterations=20,
+                 step_fallback="LINEARLY_IMPLICIT"):
         # --- mesh ---------------------------------------------------------------------------
         try:
             rest = np.array(rest_vertices, float)
@@ -250,6 +267,9 @@ class ShellSimulation:
         except ValueError as exc:
             raise ShellInputError(str(exc)) from None
         self.model, self.membrane, self.integrator, self.jacobian = model, membrane, integrator, jacobian
+        if step_fallback not in STEP_FALLBACKS:
+            raise ShellInputError(f"step_fallback must be one of {', '.join(STEP_FALLBACKS)}")
+        self.step_fallback = step_fallback
         self.frame_dt = _number(frame_dt, "frame_dt", 0.0, strictly=True)
         try:
             substeps_int = int(substeps)
@@ -272,11 +292,12 @@ class ShellSimulation:
         self.linear_tolerance = _number(linear_tolerance, "linear_tolerance", 0.0)
         self.linear_max_iterations = int(_number(linear_max_iterations, "linear_max_iterations", 0))
         self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
-        # after a Newmark step had to be redone with backward Euler, the next steps go to backward Euler
-        # directly: 1, then 2, 4, … up to this many after each further failure in a row (stiff cloth in
-        # motion fails the Newmark solve step after step); a Newmark step that is kept resets it
-        self.newmark_retry_skip = 8
-        self._newmark_skip = self._newmark_backoff = 0
+        # after a step had to be redone by the fallback, the next steps go to the fallback directly: 1, then
+        # 2, 4, … up to this many after each further failure in a row (stiff cloth in motion fails the
+        # Newton solve step after step); a Newton step that is kept resets it
+        self.fallback_skip_limit = 8 if step_fallback == "BACKWARD_EULER" else 32
+        self._fallback_skip = self._fallback_backoff = 0
+        self._last_linear_step = -2  # the index of the last step the linear fallback took
         self.contact_stiffness = _number(contact_stiffness, "contact_stiffness", 0.0, strictly=True)
         self.friction_velocity = _number(friction_velocity, "friction_velocity", 0.0, strictly=True)
         self.plastic_yield_angle = None if plastic_yield_angle is None else _number(
@@ -347,13 +368,15 @@ class ShellSimulation:
                       "jacobian_refactorisations": 0, "unconverged_steps": 0, "collisions_resolved": 0,
                       "ground_contacts": 0, "self_collisions_resolved": 0, "plastic_hinges": 0,
                       "contacts_in_solve": 0, "contact_fallbacks": 0, "backward_euler_steps": 0,
-                      "linear_iterations": 0, "linear_direct_fallbacks": 0, "newmark_skipped_steps": 0}
+                      "linear_iterations": 0, "linear_direct_fallbacks": 0, "fallback_skipped_steps": 0,
+                      "linear_fallback_steps": 0}
         rest_damping = None
         if self.bending is not None and self.bending_damping > 0:
             _, g, ids = self.bending.hinge_angle_gradients(rest)
             rest_damping = isotropic_damping_matrix(self.bending_damping, g, ids, n)
         self.solver = None
         self.linear_stepper = LinearlyImplicitStepper(self) if integrator == "LINEARLY_IMPLICIT" else None
+        self._fallback_stepper = None  # the linear fallback's LinearlyImplicitStepper, made on first use
         if integrator not in ("EXPLICIT", "LINEARLY_IMPLICIT"):
             order = None  # SuperLU's own orderings (measured as fast as nested dissection here)
             self.solver = ImplicitSolver(
@@ -492,31 +515,64 @@ class ShellSimulation:
             if self.implicit_contact and (self.ground_height is not None or colliders is not None):
                 contact = self._contact_potential(x0, guess)
             damped = contact is not None or (self.stats["steps"] == 0 and self._stiff_start(a0, h))
+            linear = self.step_fallback == "LINEARLY_IMPLICIT"
+            # the steps a failed Newton solve hands to the fallback: with the linear one every step without
+            # contact (module docstring, step 3), with backward Euler the Newmark steps
+            can_fall_back = contact is None if linear else (not damped and self.damped_solver is not self.solver)
             iterations = refac = 0
-            if not damped and self._newmark_skip:  # (only ever set where a separate backward Euler solver exists)
-                self._newmark_skip -= 1  # the last Newmark solve failed: this step directly with backward Euler
-                self.stats["newmark_skipped_steps"] += 1
-                damped = True
-            elif not damped:
-                res = self.solver.solve(x_hat, v_hat, guess, v_pinned, external)
-                iterations, refac = res.iterations, res.refactorisations
-                damped = (not res.converged and self.damped_solver is not self.solver
-                          and self._residual_displacement(res, x_hat, external) > self.retry_tol * self.length_scale)
-                if damped:
-                    self._newmark_backoff = min(2 * self._newmark_backoff or 1, self.newmark_retry_skip)
-                    self._newmark_skip = self._newmark_backoff
+            res = None
+            failed = False
+            if can_fall_back and self._fallback_skip:  # the last Newton solve failed: this step directly
+                self._fallback_skip -= 1
+                self.stats["fallback_skipped_steps"] += 1
+                failed = True
+            else:
+                if damped:  # backward Euler: contact or a stiff start
+                    x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
+                    guess = x0 + h * v0
+                    guess[self.pinned_index] = pin_now
+                    if contact is not None:
+                        contact = self._contact_potential(x0, guess)
+                    res = self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external, contact=contact)
+                    self.stats["backward_euler_steps"] += int(self.damped_solver is not self.solver)
                 else:
-                    self._newmark_backoff = 0
-            if damped:  # backward Euler: contact, a stiff start, or a Newmark step that did not converge
-                x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
-                guess = x0 + h * v0
-                guess[self.pinned_index] = pin_now
-                if contact is not None:
-                    contact = self._contact_potential(x0, guess)
-                res = self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external, contact=contact)
-                iterations, refac = iterations + res.iterations, refac + res.refactorisations
-                self.stats["backward_euler_steps"] += int(self.damped_solver is not self.solver)
-            x, v, a, converged = res.x, res.v, res.a, res.converged
+                    res = self.solver.solve(x_hat, v_hat, guess, v_pinned, external)
+                iterations, refac = res.iterations, res.refactorisations
+                if can_fall_back:  # left further from its solution than retry_tol: redone by the fallback
+                    failed = (not res.converged and self._residual_displacement(res, x_hat, external)
+                              > self.retry_tol * self.length_scale)
+                    if failed:
+                        self._fallback_backoff = min(2 * self._fallback_backoff or 1, self.fallback_skip_limit)
+                        self._fallback_skip = self._fallback_backoff
+                    else:
+                        self._fallback_backoff = 0
+            if failed and linear:  # linearly implicit backward Euler: one factorisation, always complete
+                stepper = self._fallback_stepper
+                if stepper is None:
+                    stepper = self._fallback_stepper = LinearlyImplicitStepper(self)
+                if self._last_linear_step != self.stats["steps"] - 1:
+                    stepper.forget_contacts()  # its lagged contact state is from an earlier run of fallbacks
+                try:
+                    x, v, a, touching = stepper.step(x0, v0, t1, pin_now, external)
+                except NotPositiveDefiniteError:
+                    raise ShellSimulationError(
+                        f"the shell simulation became unstable at t = {t1:.4g} s (NaN or infinite forces); "
+                        "try more substeps, more damping or a stiffer membrane") from None
+                self._last_linear_step = self.stats["steps"]
+                iterations, refac, converged = iterations + 1, refac + 1, True
+                self.stats["linear_fallback_steps"] += 1
+                self.stats["contacts_in_solve"] += touching
+                self.stats["collisions_resolved"] += touching
+                contact = None  # handled inside the linear solve
+            else:
+                if failed:  # the backward Euler fallback of a Newmark step
+                    x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
+                    guess = x0 + h * v0
+                    guess[self.pinned_index] = pin_now
+                    res = self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external)
+                    iterations, refac = iterations + res.iterations, refac + res.refactorisations
+                    self.stats["backward_euler_steps"] += 1
+                x, v, a, converged = res.x, res.v, res.a, res.converged
             if contact is not None and np.isfinite(x).all():
                 on_ground, on_colliders = contact.filter_response(x, v, a)
                 self.stats["ground_contacts"] += on_ground
@@ -534,7 +590,7 @@ class ShellSimulation:
         # the fallback only catches vertices behind the collider surface itself (the penalty of the next
         # step pushes one that merely ended inside the clearance back out, without an energy kick)
         # (the linearly implicit step has no penalty to do that: its fallback keeps the clearance)
-        keep_clearance = projected or self.linear_stepper is not None
+        keep_clearance = projected or self.linear_stepper is not None or self._last_linear_step == self.stats["steps"]
         gap = self.collision_thickness * (1.0 if projected else 1.0 - 1e-6) if keep_clearance else 0.0
         if self.ground_height is not None:
             c = ground_contacts(x, movable, self.ground_height, gap, self.friction)

@@ -563,10 +563,11 @@ def test_orthotropy_and_plasticity_reach_the_solver(scene):
 
 
 def test_steps_that_did_not_converge_are_reported(scene, capfd):
-    """Cotton (h²k/m ~ 10⁶) hanging from one edge, 16 × 16 vertices, Newmark at 2 substeps: some steps stop at the
-    iteration limit (measured 2 of 12 at the solver level); the bake finishes, keeps every frame and says how many
-    substeps did not converge and what to try. With the exact Jacobian (full Newton) every step converges, and
-    the linearly implicit integrator solves one linear system per substep: nothing to report."""
+    """Cotton (h²k/m ~ 10⁶) hanging from one edge, 16 × 16 vertices, Newmark at 2 substeps: the constant-Jacobian
+    Newton solve fails on some substeps (measured 7 of 12 at the solver level), which the linearly implicit
+    step redoes; the bake finishes, keeps every frame and says how many substeps were redone and what to try.
+    With the exact Jacobian (full Newton) every step converges, and the linearly implicit integrator solves
+    one linear system per substep: nothing to report."""
     scene.frame_start, scene.frame_end = 1, 7
     obj, v = _sheet("Hanging", n=16, plane="XZ")
     obj.vertex_groups.new(name="top").add([int(i) for i in np.flatnonzero(v[:, 0] < 1e-9)], 1.0, "REPLACE")
@@ -581,21 +582,21 @@ def test_steps_that_did_not_converge_are_reported(scene, capfd):
     text = out.out + out.err
     assert key_names(obj)[-1] == "ddg_shell_0007"
     assert all(np.isfinite(_key(obj, f)).all() for f in range(1, 8))
-    found = re.search(r"Hanging: (\d+) of (\d+) substeps stopped before Newton converged \(Newmark\)", text)
+    found = re.search(r"Hanging: (\d+) of (\d+) substeps were redone by the linearly implicit step .*\(Newmark\)", text)
     assert found, text[-2000:]
     assert 1 <= int(found.group(1)) <= int(found.group(2)) == 12
-    assert "Linearly Implicit" in text and "Jacobian › Exact" in text
+    assert "Integrator › Linearly Implicit" in text and "Jacobian › Exact" in text
     s.jacobian = "EXACT"  # full Newton converges on cotton hanging in still air
     capfd.readouterr()
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
     out = capfd.readouterr()
-    assert "stopped before Newton converged" not in out.out + out.err
+    assert "Newton did not converge" not in out.out + out.err and "stopped before Newton" not in out.out + out.err
     s.jacobian = "CONSTANT"
     s.integrator = "LINEARLY_IMPLICIT"
     capfd.readouterr()
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
     out = capfd.readouterr()
-    assert "stopped before Newton converged" not in out.out + out.err
+    assert "Newton did not converge" not in out.out + out.err and "stopped before Newton" not in out.out + out.err
     # in a gusty wind full Newton costs 2–4× more per substep and still stops short: not suggested there
     s.integrator = "NEWMARK"
     wind = _wind_field(scene, (-1.0, 0.0, 0.5), (0.0, np.pi / 2, 0.5), 20.0)
@@ -604,5 +605,31 @@ def test_steps_that_did_not_converge_are_reported(scene, capfd):
     assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
     out = capfd.readouterr()
     text = out.out + out.err
-    assert re.search(r"Hanging: \d+ of 12 substeps stopped before Newton converged \(Newmark\)", text), text[-2000:]
-    assert "Linearly Implicit" in text and "Jacobian › Exact" not in text
+    assert re.search(r"Hanging: \d+ of 12 substeps were redone by the linearly implicit step .*\(Newmark\)", text), \
+        text[-2000:]
+    assert "Integrator › Linearly Implicit" in text and "Jacobian › Exact" not in text
+
+
+def test_convergence_reports_name_what_ran_and_what_to_try(addon_module):
+    """The closing reports from a simulation's counters: substeps redone by the linear fallback (a warning
+    above a tenth of the substeps, else information), substeps kept unconverged (a warning), nothing when
+    Newton converged; Jacobian › Exact only for cloth in still air without contact."""
+    from types import SimpleNamespace
+
+    reports = addon_module("operators.shells").convergence_reports
+
+    def sim(integrator="NEWMARK", wind=(), jacobian="CONSTANT", **stats):
+        return SimpleNamespace(integrator=integrator, wind=wind, jacobian=jacobian, stats={"steps": 46, **stats})
+
+    (level, text), = reports([("Flag", sim(wind=("gusts",), linear_fallback_steps=45))])
+    assert level == "WARNING" and text.startswith("Flag: 45 of 46 substeps were redone by the linearly implicit step")
+    assert "Integrator › Linearly Implicit" in text and "Jacobian › Exact" not in text and "(Newmark)" in text
+    (level, text), = reports([("Hat", sim(linear_fallback_steps=2, contacts_in_solve=10))])
+    assert level == "INFO" and "2 of 46" in text and "Jacobian › Exact" not in text
+    (level, text), = reports([("Curtain", sim(integrator="BACKWARD_EULER", unconverged_steps=3))])
+    assert level == "WARNING" and "3 of 46 substeps stopped before Newton converged (Backward Euler)" in text
+    assert "Jacobian › Exact" in text  # still air, no contact
+    (level, text), = reports([("Sheet", sim(integrator="LINEARLY_IMPLICIT", unconverged_steps=1))])
+    assert text.endswith("try more substeps")
+    both = reports([("A", sim(linear_fallback_steps=20, unconverged_steps=1)), ("B", sim())])
+    assert [t.split(":")[0] for _, t in both] == ["A", "A"]

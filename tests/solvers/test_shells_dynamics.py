@@ -429,63 +429,127 @@ def test_constant_jacobian_falls_back_to_the_exact_one_when_newton_stalls():
     assert np.abs(ref.x - sim.x).max() < 1e-5
 
 
-def _cotton_flag_in_wind(skip):
+def _cotton_flag_in_wind(skip, fallback, monkeypatch=None, strength=20.0):
     """A 12 × 12 cotton flag (1 m) pinned along its pole in a gusty wind (the benchmark's kind of scene, where
-    the Newmark solve fails again and again), Newmark at 2 substeps; records each solver's calls by step."""
+    the Newmark solve fails again and again), Newmark at 2 substeps; records by step index the Newmark
+    solves and the fallback's steps."""
     from solvers.shells import MATERIAL_PRESETS
+    from solvers.shells.linear_implicit import LinearlyImplicitStepper
 
     v, f = sheet(12, 1.0)
     x0 = np.c_[v[:, 0], np.zeros(len(v)), 1.0 - v[:, 1]]
-    wind = [WindField(strength=20.0, direction=np.array([np.cos(0.5), np.sin(0.5), 0.0]), noise=0.5, seed=1)]
+    wind = [WindField(strength=strength, direction=np.array([np.cos(0.5), np.sin(0.5), 0.0]), noise=0.5, seed=1)]
     sim = ShellSimulation(x0, f, material=MATERIAL_PRESETS["COTTON"], pinned=x0[:, 0] == 0.0, wind=wind,
-                          frame_dt=1 / 24, substeps=2, air_damping=0.1)
-    sim.newmark_retry_skip = skip
-    calls = {"NEWMARK": [], "BACKWARD_EULER": []}
-    for key, solver in (("NEWMARK", sim.solver), ("BACKWARD_EULER", sim.damped_solver)):
-        def recorded(*args, _solve=solver.solve, _key=key, **kwargs):
-            calls[_key].append(sim.stats["steps"])  # the index of the step being taken
-            return _solve(*args, **kwargs)
-        solver.solve = recorded
+                          frame_dt=1 / 24, substeps=2, air_damping=0.1, step_fallback=fallback)
+    sim.fallback_skip_limit = skip
+    calls = {"NEWMARK": [], "FALLBACK": []}
+
+    def recording(key, method):
+        def recorded(*args, **kwargs):
+            calls[key].append(sim.stats["steps"])  # the index of the step being taken
+            return method(*args, **kwargs)
+        return recorded
+
+    sim.solver.solve = recording("NEWMARK", sim.solver.solve)
+    if fallback == "BACKWARD_EULER":
+        sim.damped_solver.solve = recording("FALLBACK", sim.damped_solver.solve)
+    else:  # (made on first use: recorded through the class, for this simulation's stepper)
+        step = LinearlyImplicitStepper.step
+
+        def recorded_step(stepper, *args, **kwargs):
+            if stepper.sim is sim:
+                calls["FALLBACK"].append(sim.stats["steps"])
+            return step(stepper, *args, **kwargs)
+        monkeypatch.setattr(LinearlyImplicitStepper, "step", recorded_step)
     for _ in range(24):
         sim.step()
     return sim, calls, x0
 
 
-def test_failed_newmark_steps_back_off_to_backward_euler():
-    """After a Newmark step had to be redone with backward Euler, the next 1, 2, 4, 8 (at most
-    ``newmark_retry_skip``) steps go to backward Euler directly, doubling with each failure in a row; a
-    Newmark step that is kept (converged, or close enough not to be redone) resets it. Without it
-    (``newmark_retry_skip = 0``) every step pays for a Newmark solve that fails first (measured on the
-    benchmark's 40 × 40 flag: 22 % fewer Newton iterations, 1.16 → 0.94 s per frame)."""
-    sim, calls, x0 = _cotton_flag_in_wind(8)
-    attempts, damped = calls["NEWMARK"], set(calls["BACKWARD_EULER"])
+def _fallback_schedule(sim, calls, cap):
+    """Check each step against the back-off rule; returns (the longest run skipped, resets after failures)."""
+    attempts, redone = calls["NEWMARK"], set(calls["FALLBACK"])
     assert len(set(attempts)) == len(attempts)
-    steps = sim.stats["steps"]
     skip = backoff = 0
     longest = resets = 0
-    for s in range(steps):
+    for s in range(sim.stats["steps"]):
         if skip:
-            assert s not in attempts and s in damped, s
+            assert s not in attempts and s in redone, s
             skip -= 1
             continue
         assert s in attempts, s
-        if s in damped:  # retried with backward Euler
-            backoff = min(2 * backoff or 1, 8)
+        if s in redone:  # redone by the fallback
+            backoff = min(2 * backoff or 1, cap)
             skip = backoff
             longest = max(longest, backoff)
         else:
             resets += backoff > 0
             backoff = 0
+    assert sim.stats["fallback_skipped_steps"] == sim.stats["steps"] - len(attempts)
+    return longest, resets
+
+
+@pytest.mark.parametrize("fallback", ["LINEARLY_IMPLICIT", "BACKWARD_EULER"])
+def test_failed_newmark_steps_back_off_to_the_fallback(fallback, monkeypatch):
+    """A Newmark step whose Newton solve failed is redone by the fallback (the linearly implicit step, or
+    backward Euler with Newton), and the next 1, 2, 4, 8 (at most ``fallback_skip_limit``, 8 here) steps go
+    to it directly, doubling with each failure in a row; a Newmark step that is kept (converged, or close
+    enough not to be redone) resets it. Without it (``fallback_skip_limit = 0``) every step pays for a Newmark
+    solve that fails first (the backward Euler fallback, measured on the benchmark's 40 × 40 flag: 22 % fewer
+    Newton iterations, 1.16 → 0.94 s per frame). After the linear fallback's damped steps the Newmark solve
+    in a strong wind fails every time: a gentler wind shows its resets."""
+    sim, calls, x0 = _cotton_flag_in_wind(8, fallback, monkeypatch)
+    longest, resets = _fallback_schedule(sim, calls, 8)
+    if fallback == "LINEARLY_IMPLICIT":
+        gentle, gentle_calls, _ = _cotton_flag_in_wind(8, fallback, monkeypatch, strength=5.0)
+        resets = _fallback_schedule(gentle, gentle_calls, 8)[1]
+        assert sim.stats["linear_fallback_steps"] == len(set(calls["FALLBACK"]))
+        assert sim.stats["backward_euler_steps"] == 0
+    else:
+        assert sim.stats["backward_euler_steps"] == len(set(calls["FALLBACK"]))
+        assert sim.stats["linear_fallback_steps"] == 0
     assert longest == 8 and resets >= 1  # the schedule was exercised: doubled to its cap, and reset
-    assert sim.stats["newmark_skipped_steps"] == steps - len(attempts)
-    assert sim.stats["backward_euler_steps"] == len(damped)
     # off: every step tries Newmark first, at more Newton iterations in all
-    plain, plain_calls, _ = _cotton_flag_in_wind(0)
-    assert plain_calls["NEWMARK"] == list(range(steps)) and plain.stats["newmark_skipped_steps"] == 0
+    plain, plain_calls, _ = _cotton_flag_in_wind(0, fallback, monkeypatch)
+    assert plain_calls["NEWMARK"] == list(range(plain.stats["steps"])) and plain.stats["fallback_skipped_steps"] == 0
     assert sim.stats["newton_iterations"] < plain.stats["newton_iterations"]
     for run in (sim, plain):
         assert np.isfinite(run.x).all()
         assert np.array_equal(run.x[run.pinned_index], x0[run.pinned_index])
+
+
+def test_the_linear_fallback_is_the_linearly_implicit_step_and_much_cheaper(monkeypatch):
+    """A redone Newmark step is exactly the step of the Linearly Implicit integrator from the same state (the
+    same stepper, a fresh contact state). On the cotton flag in wind the linear fallback leaves fewer steps
+    unconverged (only ones kept within 1e-5 of the size: 1 of 48 against 7) in a fraction of the Newton
+    iterations of the backward Euler fallback (247 against 1,995; on the benchmark's 40 × 40 flag 170 against
+    2,449, 67 ms against 1.0 s per frame)."""
+    from solvers.shells import MATERIAL_PRESETS
+
+    linear, _, x0 = _cotton_flag_in_wind(32, "LINEARLY_IMPLICIT", monkeypatch)
+    newton, _, _ = _cotton_flag_in_wind(8, "BACKWARD_EULER")
+    assert linear.stats["unconverged_steps"] < newton.stats["unconverged_steps"]
+    assert linear.stats["linear_fallback_steps"] > linear.stats["steps"] // 2
+    assert linear.stats["newton_iterations"] < 0.5 * newton.stats["newton_iterations"]
+    # replay one redone step with the Linearly Implicit integrator from the state before it
+    v, f = sheet(12, 1.0)
+    wind = [WindField(strength=20.0, direction=np.array([np.cos(0.5), np.sin(0.5), 0.0]), noise=0.5, seed=1)]
+    kw = dict(material=MATERIAL_PRESETS["COTTON"], pinned=x0[:, 0] == 0.0, wind=wind, frame_dt=1 / 24, substeps=2,
+              air_damping=0.1)
+    sim = ShellSimulation(x0, f, **kw)
+    replayed = 0
+    for _ in range(12):
+        before = (sim.x.copy(), sim.v.copy(), sim.time, sim.stats["linear_fallback_steps"])
+        sim._substep()
+        if sim.stats["linear_fallback_steps"] == before[3]:
+            continue
+        ref = ShellSimulation(x0, f, integrator="LINEARLY_IMPLICIT", initial_vertices=before[0],
+                              initial_velocities=before[1], **kw)
+        ref.time = before[2]
+        ref._substep()
+        assert np.array_equal(ref.x, sim.x) and np.array_equal(ref.v, sim.v)
+        replayed += 1
+    assert replayed >= 3
 
 
 def test_explicit_needs_a_small_step_and_reports_blow_up():
