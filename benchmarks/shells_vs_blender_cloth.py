@@ -49,6 +49,10 @@ caught a substep apart). ``blender_converged_deviation``: the same
 criterion for Blender's cloth, its last frame at quality 5 against quality 20
 (4× its steps per frame), and ``blender_fine_converged_deviation`` quality 20
 against 80 (16×): whether more steps would ever bring Blender's cloth within 1 %.
+``ours_max_strain`` / ``blender_max_strain``: the largest ``| |e|/|ē| − 1 |`` over the
+grid's edges at the last frame (how far either cloth stretches or shrinks an edge;
+cotton's own strain under these loads is a few tenths of a percent), and
+``ours_p99_strain`` / ``blender_p99_strain`` the 99th percentile.
 
 Prints one JSON object as the last line.
 """
@@ -144,6 +148,19 @@ def build_scene(n, frames, scene_kind):
     return scene, objs, cloth
 
 
+def edge_strains(obj, positions):
+    """``| |e|/|ē| − 1 |`` ``(k,)`` of ``obj``'s mesh edges at ``positions`` ``(n, 3)`` (rest: its vertices)."""
+    me = obj.data
+    ed = np.empty(2 * len(me.edges), np.int64)
+    me.edges.foreach_get("vertices", ed)
+    ed = ed.reshape(-1, 2)
+    rest = np.empty(3 * len(me.vertices))
+    me.vertices.foreach_get("co", rest)
+    rest = rest.reshape(-1, 3)
+    x = np.asarray(positions, float)
+    return np.abs(np.linalg.norm(x[ed[:, 1]] - x[ed[:, 0]], axis=1) / np.linalg.norm(rest[ed[:, 1]] - rest[ed[:, 0]], axis=1) - 1.0)
+
+
 def time_blender(scene, obj, frames):
     scene.frame_set(1)
     dg = bpy.context.evaluated_depsgraph_get()
@@ -191,6 +208,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=3,
                     help="timed runs of each cloth, interleaved; the fastest of each is reported")
     ap.add_argument("--skip-blender", action="store_true", help="time only ours (for quick tuning)")
+    ap.add_argument("--strain-limit", type=float, default=None,
+                    help="our strain limit (default: the operator's, 0.1; 0 = off)")
     ap.add_argument("--integrator", default="LINEARLY_IMPLICIT",
                     choices=("", "NEWMARK", "BACKWARD_EULER", "EXPLICIT", "LINEARLY_IMPLICIT"),
                     help="our integrator (default: Linearly Implicit, the fast cloth mode; '' = the operator's "
@@ -207,6 +226,8 @@ def main():
     scene, objs, cloth = build_scene(args.grid, args.frames, args.scene)
     if args.integrator:
         objs["DDGShell"].ddg_shell.integrator = args.integrator
+    if args.strain_limit is not None:
+        objs["DDGShell"].ddg_shell.strain_limit = args.strain_limit
     substeps = args.substeps or objs["DDGShell"].ddg_shell.substeps
     load_before = os.getloadavg()[0]
     blender_deviation = blender_fine_deviation = None
@@ -260,6 +281,14 @@ def main():
         "integrator": objs["DDGShell"].ddg_shell.integrator,
         "loadavg_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
+    ours_strain = edge_strains(objs["DDGShell"], x)
+    result["ours_max_strain"] = round(float(ours_strain.max()), 5)
+    result["ours_p99_strain"] = round(float(np.percentile(ours_strain, 99)), 5)
+    if co_blender is not None:
+        blender_strain = edge_strains(objs["BlenderCloth"], co_blender)
+        result["blender_max_strain"] = round(float(blender_strain.max()), 5)
+        result["blender_p99_strain"] = round(float(np.percentile(blender_strain, 99)), 5)
+    result["strain_limit"] = objs["DDGShell"].ddg_shell.strain_limit
     if isinstance(stats, dict):
         result["ours_stats"] = {k: v for k, v in stats.items() if isinstance(v, (int, float, str))}
     print(json.dumps(result))

@@ -58,7 +58,7 @@ class DDG_OT_shell_preset_add(AddPresetBase, bpy.types.Operator):
     preset_defines = ["obj = bpy.context.object"]
     preset_values = [f"obj.ddg_shell.{k}" for k in (
         "area_density", "thickness", "youngs_modulus", "poisson_ratio", "membrane", "air_damping", "bending_damping",
-        "friction", "use_plasticity", "plastic_yield_angle", "plastic_rate", "substeps")]
+        "friction", "use_plasticity", "plastic_yield_angle", "plastic_rate", "substeps", "strain_limit")]
 
 
 CLASSES = (DDG_MT_flow_presets, DDG_OT_flow_preset_add, DDG_MT_shell_presets, DDG_OT_shell_preset_add)

@@ -53,6 +53,10 @@ CACHE_MODIFIER = f"DDG Cache {SOLVER}"
 PRESET_VALUES = {name: {k: float(getattr(mat, k)) for k in ("area_density", "thickness", "youngs_modulus", "poisson_ratio")}
                  for name, mat in shells.MATERIAL_PRESETS.items()}
 
+# the strain limit each preset sets (dimensionless; 0 = off): cloth, paper and metal stretch far less than 10 %
+# under any load a bake applies, so a longer edge is the linearised step's error; rubber stretches for real
+STRAIN_LIMITS = {"COTTON": 0.1, "SILK": 0.1, "PAPER": 0.1, "RUBBER": 0.0, "THIN_METAL": 0.1}
+
 MATERIAL_ITEMS = [
     ("COTTON", "Cotton", "Shirting cotton, 150 g/m², bending rigidity 5e-6 N·m, tensile stiffness 1e4 N/m (an effective plate)"),
     ("SILK", "Silk", "Habotai silk, 40 g/m², bending rigidity 1e-6 N·m: drapes and flutters"),
@@ -79,6 +83,7 @@ def _material_update(self, context):
     try:
         for k, v in material_values(self.material).items():
             setattr(self, k, v)
+        self.strain_limit = STRAIN_LIMITS.get(self.material, self.strain_limit)
     finally:
         _applying = False
 
@@ -196,6 +201,12 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
          "and for stiff cloth hanging in still air (cotton converges in a few iterations per step where the "
          "constant one stalls); in wind it costs 2–4× more per substep"),
     ], description="Jacobian used by the implicit solves")
+    strain_limit: FloatProperty(name="Strain Limit", default=STRAIN_LIMITS["COTTON"], min=0.0, max=0.9, soft_max=0.5,
+                                precision=3, step=1,
+                                description="Linearly implicit substeps (that integrator, and Newmark's redone substeps): "
+                                            "no edge ends a substep stretched or shrunk by more than this fraction of its "
+                                            "rest length (0.1 = 10 %; 0 = off). A linearised step stretches edges that turn "
+                                            "fast (on a cotton drape at 2 substeps up to 80 %); the presets set 0.1, rubber 0")
     substeps: IntProperty(name="Substeps", default=2, min=1, max=1000,
                           description="Time steps per frame (count); more for stiff materials, fast motion or thin colliders")
     output: EnumProperty(name="Output", items=writers.OUTPUT_ITEMS, default="AUTO", description="Where baked frames go")
@@ -575,7 +586,8 @@ def build_simulation(context, obj, frames=None, exclude=()):
             friction=s.friction, self_collision=s.self_collision,
             plastic_yield_angle=s.plastic_yield_angle if s.use_plasticity else None,
             plastic_rate=s.plastic_rate if s.use_plasticity else 0.0,
-            integrator=s.integrator, jacobian=s.jacobian, frame_dt=1.0 / fps, substeps=s.substeps)
+            integrator=s.integrator, jacobian=s.jacobian, frame_dt=1.0 / fps, substeps=s.substeps,
+            strain_limit=s.strain_limit)
     except ValueError as exc:  # ShellInputError, MeshError: a sentence for the user
         raise BakeError(f"{obj.name}: {exc}") from None
     for w in getattr(sim, "warnings", ()) or ():
@@ -839,6 +851,7 @@ class DDG_PT_shell_physics(DDGPhysicsPanel, bpy.types.Panel):
         if default_backend() != "CHOLMOD":  # no cvxopt wheel for this platform (macOS)
             col.label(text="Sparse solver: SuperLU (no CHOLMOD here), bakes are slower", icon="INFO")
         col.prop(s, "substeps")
+        col.prop(s, "strain_limit")
         col.prop(s, "output")
         col.label(text=f"Frames {context.scene.frame_start}–{context.scene.frame_end} (scene range)")
         row = layout.row(align=True)

@@ -24,6 +24,10 @@ two iterations reach the default tolerance on cotton, four to six on paper (``li
 ``Δv``: on a swinging sheet the difference it makes is a fifth to a hundredth of that between 2 and 4
 substeps, and of the order of what a 1e-7 m nudge of its initial vertices grows to).
 
+Linearised about the step's start, a spring that turns by φ within the step is stretched by ``1/cos φ − 1``
+with nothing against it in the solve: with ``strain_limit`` the edges are then brought back within that
+fraction of their rest length (:mod:`.strain_limit`; the moved vertices' velocities ``(x₁ − x₀)/h``).
+
 Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here in the preconditioned solve:
 ``(S A S + I − S) y = S (b − A z) + z``, ``Δv = y``): pinned vertices have all three components of
 ``Δv`` prescribed (they follow their track); a vertex that the guess ``x₀ + h (v₀ + h f_ext/m)``
@@ -52,6 +56,7 @@ from .block_system import VertexBlockPattern
 from .contact import ground_contacts
 from .forces import _stencil_matrix
 from .integrators import _is_spring_term, spring_gauss_newton_blocks, spring_gauss_newton_hessian
+from .strain_limit import EdgeIncidence, limit_strain
 
 __all__ = ["LinearlyImplicitStepper", "psd_stiffness"]
 
@@ -130,6 +135,28 @@ class LinearlyImplicitStepper:
         self._wide_cholesky = None  # SparseCholesky on :attr:`blocks`, for a system PCG does not solve
         self.use_pcg = True  # False after repeated PCG failures: every later system is factorised whole
         self.pcg_failures = 0
+        self._edges = self._incidence = self._edge_rest = self._inverse_masses = None  # strain limiting's, on first use
+
+    def _limit_strain(self, x0, x1, v1, h):
+        """``(x₁, v₁)`` with every edge within ``sim.strain_limit`` of its rest length
+        (:func:`.strain_limit.limit_strain`, pinned vertices held), the moved vertices' velocities
+        ``(x₁ − x₀)/h`` as backward Euler has them; counted in ``stats['strain_limited_edges']``."""
+        sim = self.sim
+        if self._edges is None:
+            f = sim.faces
+            e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+            self._edges, self._incidence = e, EdgeIncidence(e, sim.n)
+            self._edge_rest = np.linalg.norm(sim.rest_vertices[e[:, 1]] - sim.rest_vertices[e[:, 0]], axis=1)
+            self._inverse_masses = np.where(sim.free, 1.0 / sim.masses, 0.0)
+        y, limited, _ = limit_strain(x1, self._edges, self._edge_rest, self._inverse_masses, sim.strain_limit,
+                                     incidence=self._incidence)
+        if not limited:
+            return x1, v1
+        sim.stats["strain_limited_edges"] += limited
+        v = v1.copy()
+        moved = np.flatnonzero(np.any(y != x1, axis=1))
+        v[moved] = (y[moved] - x0[moved]) / h
+        return y, v
 
     def forget_contacts(self) -> None:
         """Drop the lagged contact state (released and sticking vertices) of the previous substep: for a
@@ -482,5 +509,7 @@ class LinearlyImplicitStepper:
             self._sticking = ids[still | stopped]
         x1 = x0 + h * v1
         x1[pins] = pin_now
+        if sim.strain_limit:
+            x1, v1 = self._limit_strain(x0, x1, v1, h)
         a1 = (v1 - v0) / h
         return x1, v1, a1, n_contacts

@@ -196,6 +196,9 @@ class ShellSimulation:
     step_fallback : what redoes an implicit step whose Newton solve failed (module docstring, step 3):
         ``'LINEARLY_IMPLICIT'`` (default; steps without contact) or ``'BACKWARD_EULER'`` (Newton; Newmark
         steps only).
+    strain_limit : linearly implicit steps (that integrator and the fallback): no edge ends a step stretched or
+        shrunk by more than this fraction of its rest length (:mod:`.strain_limit`; 0 = off, the default here;
+        the bake's cloth presets 0.1).
     linear_tolerance, linear_max_iterations : Linearly Implicit's linear solve (conjugate gradients on the
         edge-pattern factor, :meth:`.linear_implicit.LinearlyImplicitStepper._solve`) stops when its error
         estimate is ``≤ linear_tolerance`` of ``Δv`` (relative), or after ``linear_max_iterations`` and then
@@ -220,7 +223,7 @@ class ShellSimulation:
                  frame_dt=1.0 / 24.0, substeps=1, newton_tol=1e-8, max_newton=20, energy=None,
                  stall_ratio=0.9, implicit_contact=True, contact_stiffness=1.0e4, friction_velocity=4.0e-3,
                  contact_max_newton=60, linear_tolerance=1e-3, linear_max_iterations=20,
-                 step_fallback="LINEARLY_IMPLICIT"):
+                 step_fallback="LINEARLY_IMPLICIT", strain_limit=0.0):
         # --- mesh ---------------------------------------------------------------------------
         try:
             rest = np.array(rest_vertices, float)
@@ -291,6 +294,9 @@ class ShellSimulation:
         self.contact_max_newton = int(_number(contact_max_newton, "contact_max_newton", 1))
         self.linear_tolerance = _number(linear_tolerance, "linear_tolerance", 0.0)
         self.linear_max_iterations = int(_number(linear_max_iterations, "linear_max_iterations", 0))
+        self.strain_limit = _number(strain_limit, "strain_limit", 0.0)
+        if self.strain_limit >= 1.0:
+            raise ShellInputError("strain_limit is a fraction of the rest length below 1 (0.1 = 10 %; 0 = off)")
         self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
         # after a step had to be redone by the fallback, the next steps go to the fallback directly: 1, then
         # 2, 4, … up to this many after each further failure in a row (stiff cloth in motion fails the
@@ -369,7 +375,7 @@ class ShellSimulation:
                       "ground_contacts": 0, "self_collisions_resolved": 0, "plastic_hinges": 0,
                       "contacts_in_solve": 0, "contact_fallbacks": 0, "backward_euler_steps": 0,
                       "linear_iterations": 0, "linear_direct_fallbacks": 0, "fallback_skipped_steps": 0,
-                      "linear_fallback_steps": 0}
+                      "linear_fallback_steps": 0, "strain_limited_edges": 0}
         rest_damping = None
         if self.bending is not None and self.bending_damping > 0:
             _, g, ids = self.bending.hinge_angle_gradients(rest)

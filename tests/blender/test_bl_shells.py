@@ -103,6 +103,20 @@ def test_registration_and_defaults(scene, addon_module):
     assert s.area_density < 0.1
     s.thickness = 0.01  # editing a value makes the material custom
     assert s.material == "CUSTOM"
+    # the strain limit of linearly implicit substeps: 10 % for cloth, paper and metal, off for rubber; a
+    # custom material keeps whatever was set, and editing the limit leaves the material as it is
+    assert obj.ddg_shell.bl_rna.properties["strain_limit"].default == pytest.approx(0.1)
+    s.material = "RUBBER"
+    assert s.strain_limit == 0.0
+    s.material = "COTTON"
+    assert s.strain_limit == pytest.approx(0.1)
+    s.strain_limit = 0.05
+    assert s.material == "COTTON"
+    s.material = "CUSTOM"
+    assert s.strain_limit == pytest.approx(0.05)
+    shells_op = addon_module("operators.shells")
+    sim = shells_op.build_simulation(bpy.context, obj, shells_op.scene_frames(bpy.context.scene)).sim
+    assert sim.strain_limit == pytest.approx(0.05)
 
 
 def test_free_fall_is_exact_with_keys_by_absolute_frame(scene):
