@@ -13,7 +13,8 @@ clamped (:func:`.integrators.spring_gauss_newton_hessian`; at a vertex in contac
 this substep, its absolute value: with none, a released vertex among held neighbours moved across its
 compressed springs at no cost, up to a quarter of the radius into a sphere it lay on), the cubic-shell / plate bending matrix
 ``Q̄_θ̄ ⊗ I₃`` (the same in every orientation), the nonlinear hinge's Gauss–Newton part
-``Σ 2w_e ∇θ_e ∇θ_eᵀ`` at ``x₀``, St. Venant–Kirchhoff's own Hessian — and ``D = c_θ Σ ∇θ∇θᵀ`` the
+``Σ 2w_e ∇θ_e ∇θ_eᵀ`` at ``x₀``, St. Venant–Kirchhoff's own Hessian with each face's negative
+eigenvalues set to zero — and ``D = c_θ Σ ∇θ∇θᵀ`` the
 hinge-damping Jacobian. It costs one sparse factorisation per substep and no Newton loop, so a stiff
 membrane (cotton: ``h²k/m ~ 10⁶``) and large rotations cost nothing extra; it is first-order accurate
 and numerically damped (more substeps: less damping). Not energy-conserving: Newmark stays the default.
@@ -46,6 +47,8 @@ and constrained from the next substep on.
 """
 
 from __future__ import annotations
+
+import inspect
 
 import numpy as np
 import scipy.sparse as sp
@@ -95,12 +98,21 @@ def _hinge_gauss_newton(term, x) -> sp.csr_matrix:
     return _stencil_matrix(weights[:, None, None] * gflat[:, :, None] * gflat[:, None, :], ids, term.n_vertices)
 
 
+def _psd_hessian(term, x):
+    """A term's own Hessian at ``x``, projected to positive semidefinite per element where it can be
+    (St. Venant–Kirchhoff: ``hessian(x, project=True)``; its exact Hessian is indefinite under compression)."""
+    if "project" in inspect.signature(term.hessian).parameters:
+        return term.hessian(x, project=True)
+    return term.hessian(x)
+
+
 def psd_stiffness(energy, x) -> sp.csr_matrix:
     """A symmetric positive semidefinite stand-in of ``∇²E(x)`` ``(3n, 3n)`` (module docstring).
 
     Springs: compressive part clamped; terms with ``rest_weights`` and ``hinge_angle_gradients``
     (the nonlinear hinge): Gauss–Newton part; cubic shells and plates: ``rest_hessian()`` (``Q̄_θ̄ ⊗ I₃``,
-    rotation invariant); anything else: its own ``hessian(x)``.
+    rotation invariant); anything else: its own ``hessian(x)``, per element projected to positive
+    semidefinite where the term offers it (``hessian(x, project=True)``: St. Venant–Kirchhoff).
     """
     terms = getattr(energy, "terms", [energy])
     K = None
@@ -112,7 +124,7 @@ def psd_stiffness(energy, x) -> sp.csr_matrix:
         elif hasattr(t, "plate_q"):
             Kt = sp.csr_matrix(t.rest_hessian())
         else:
-            Kt = sp.csr_matrix(t.hessian(x))
+            Kt = sp.csr_matrix(_psd_hessian(t, x))
         K = Kt if K is None else K + Kt
     return sp.csr_matrix(K)
 
@@ -260,7 +272,7 @@ class LinearlyImplicitStepper:
             elif hasattr(t, "plate_q"):
                 continue  # constant, in _constant_A
             else:
-                blocks = self._from_sparse(t.hessian(x0))
+                blocks = self._from_sparse(_psd_hessian(t, x0))
                 constant &= not blocks[self._dropped].any()
                 A += h2 * blocks
         self.dropped_blocks_constant = constant

@@ -244,8 +244,11 @@ class StVKMembrane(_CachedAssembly):
     def gradient(self, x: np.ndarray) -> np.ndarray:
         return self.energy_and_gradient(x)[1]
 
-    def hessian(self, x: np.ndarray) -> sp.csr_matrix:
-        """Exact Hessian: per face, blocks ``∂²E/∂f_c∂f_d`` (3 × 3, c, d ∈ {1, 2})
+    def hessian(self, x: np.ndarray, project: bool = False) -> sp.csr_matrix:
+        """Exact Hessian (``project``: each face's 9 × 9 block with its negative eigenvalues set to zero, a
+        symmetric positive semidefinite stand-in — compressed or sheared triangles make the exact one
+        indefinite — for the linearly implicit step's Cholesky solve). Per face, blocks ``∂²E/∂f_c∂f_d``
+        (3 × 3, c, d ∈ {1, 2})
 
         ``S_cd I + μ δ_cd (f1f1ᵀ + f2f2ᵀ) + μ f_d f_cᵀ + λ_s f_c f_dᵀ + 2κ (∇_cJ ∇_dJᵀ + (J − 1) ∇²_cd J)``
         with ``∇²J = (1/J) D_cᵀ(I − nnᵀ)D_d + [[0, −[n]×], [[n]×, 0]]``, ``D_1 = −[f2]×``, ``D_2 = [f1]×``;
@@ -276,6 +279,11 @@ class StVKMembrane(_CachedAssembly):
                 h = h + (2 * ka)[:, None, None] * (_outer(gJ[c], gJ[d]) + (J - 1.0)[:, None, None] * hj)
                 Hc[:, c, d] = h
         blocks = np.einsum("mvc,mud,mcdkl->mvkul", self._w, self._w, Hc, optimize=True).reshape(m, 9, 9)
+        if project:
+            blocks = 0.5 * (blocks + np.swapaxes(blocks, 1, 2))
+            values, vectors = np.linalg.eigh(blocks)
+            if (values < 0).any():
+                blocks = np.einsum("mij,mj,mkj->mik", vectors, np.maximum(values, 0.0), vectors, optimize=True)
         return self._assemble(self.faces, blocks)
 
     def rest_hessian(self) -> sp.csr_matrix:

@@ -607,3 +607,25 @@ def test_a_released_contact_is_not_carried_deep_into_the_collider():
         sim.step()
     assert sim.stats["contacts_in_solve"] > 10000
     assert max(depth) < 0.01  # m
+
+
+@pytest.mark.parametrize("integrator", ["LINEARLY_IMPLICIT", "NEWMARK"])
+def test_stvk_cotton_flag_in_wind_bakes(integrator):
+    """St. Venant–Kirchhoff cotton (16 × 16, pinned along its pole) in a gusty wind, 2 substeps: the linearly
+    implicit step uses each face's Hessian with its negative eigenvalues dropped (the exact one, indefinite
+    where the sheet is compressed, stopped the first substep as 'unstable'), so both it and Newmark, whose
+    failed substeps it redoes, bake every frame with the pins in place."""
+    from solvers.shells.forces import WindField
+
+    v, f = sheet(16, 1.0)
+    x0 = np.c_[v[:, 0], np.zeros(len(v)), 1.0 - v[:, 1]]
+    wind = [WindField(strength=20.0, direction=np.array([np.cos(0.5), np.sin(0.5), 0.0]), noise=0.5, seed=1)]
+    sim = ShellSimulation(x0, f, material=MATERIAL_PRESETS["COTTON"], membrane="STVK", pinned=x0[:, 0] == 0.0,
+                          wind=wind, frame_dt=1 / 24, substeps=2, air_damping=0.1, integrator=integrator,
+                          strain_limit=0.1)
+    for _ in range(24):
+        sim.step()
+    assert np.isfinite(sim.x).all() and np.array_equal(sim.x[sim.pinned_index], x0[sim.pinned_index])
+    assert sim.x[:, 1].mean() > 0.05  # blown downwind
+    if integrator == "NEWMARK":
+        assert sim.stats["linear_fallback_steps"] > 0

@@ -139,3 +139,25 @@ def test_bad_input_is_refused():
         EdgeSpringMembrane(bad, f, 1.0)
     with pytest.raises(ValueError):
         StVKMembrane(bad, f, 1e3, 0.3, 0.01)
+
+
+def test_stvk_projected_hessian_is_positive_semidefinite_and_exact_where_the_exact_one_is():
+    """``hessian(x, project=True)``: each face's block with its negative eigenvalues set to zero. On a sheet
+    compressed by 30 % along x and sheared the exact Hessian is indefinite and the projected one is not; at
+    rest (every block PSD) and under pure stretch they agree; each projected block differs from the exact one
+    by a negative semidefinite part only (what is removed is its negative spectrum)."""
+    v, f = grid_disk(4, 1.0)
+    m = StVKMembrane(v, f, 3e3, 0.3, 0.02)
+    squashed = v.copy()
+    squashed[:, 0] *= 0.7
+    squashed[:, 0] += 0.2 * v[:, 1]
+    squashed[:, 2] = 0.01 * np.sin(3 * v[:, 0])
+    exact, projected = m.hessian(squashed).toarray(), m.hessian(squashed, project=True).toarray()
+    scale = np.abs(exact).max()
+    assert np.linalg.eigvalsh(exact).min() < -1e-3 * scale
+    assert np.linalg.eigvalsh(projected).min() > -1e-10 * scale
+    assert np.allclose(projected, projected.T, atol=1e-12 * scale)
+    assert np.linalg.eigvalsh(projected - exact).min() > -1e-10 * scale  # only negative parts were removed
+    for x in (v, v * np.array([1.2, 1.1, 1.0])):
+        a, b = m.hessian(x).toarray(), m.hessian(x, project=True).toarray()
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
