@@ -482,6 +482,30 @@ class ShellSimulation:
         self.bending.set_rest_angles(np.asarray(theta_bar, float))
 
     # --- stepping --------------------------------------------------------------------------------
+    def _linear_step(self, stepper, x0, v0, t1, pin_now, external):
+        """``(x, v, a)`` of one linearly implicit substep by ``stepper`` (:mod:`.linear_implicit`), its contacts
+        counted."""
+        try:
+            x, v, a, touching = stepper.step(x0, v0, t1, pin_now, external)
+        except NotPositiveDefiniteError:  # M + h²K with K ⪰ 0 is SPD unless something is NaN or infinite
+            raise ShellSimulationError(
+                f"the shell simulation became unstable at t = {t1:.4g} s (NaN or infinite forces); "
+                "try more substeps, more damping or a stiffer membrane") from None
+        self.stats["contacts_in_solve"] += touching
+        self.stats["collisions_resolved"] += touching
+        return x, v, a
+
+    def _backward_euler_solve(self, x0, v0, a0, pin_now, v_pinned, external, contact):
+        """A backward Euler step with Newton (:attr:`damped_solver`) from the guess ``x₀ + h v₀``; the contact
+        potential, if any, rebuilt for that guess. Returns ``(StepState, x̂, contact)``."""
+        h = self.dt
+        x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
+        guess = x0 + h * v0
+        guess[self.pinned_index] = pin_now
+        if contact is not None:
+            contact = self._contact_potential(x0, guess)
+        return self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external, contact=contact), x_hat, contact
+
     def _substep(self):
         h = self.dt
         t1 = self.time + h
@@ -495,15 +519,8 @@ class ShellSimulation:
         external = self._external(x0, v0, t1)
         x_hat, v_hat = predict(self.integrator, h, x0, v0, a0)
         if self.integrator == "LINEARLY_IMPLICIT":
-            try:
-                x, v, a, touching = self.linear_stepper.step(x0, v0, t1, pin_now, external)
-            except NotPositiveDefiniteError:  # M + h²K with K ⪰ 0 is SPD unless something is NaN or infinite
-                raise ShellSimulationError(
-                    f"the shell simulation became unstable at t = {t1:.4g} s (NaN or infinite forces); "
-                    "try more substeps, more damping or a stiffer membrane") from None
+            x, v, a = self._linear_step(self.linear_stepper, x0, v0, t1, pin_now, external)
             iterations, refac, converged = 1, 1, True
-            self.stats["contacts_in_solve"] += touching
-            self.stats["collisions_resolved"] += touching
         elif self.integrator == "EXPLICIT":
             x = x_hat
             x[self.pinned_index] = pin_now
@@ -534,12 +551,7 @@ class ShellSimulation:
                 failed = True
             else:
                 if damped:  # backward Euler: contact or a stiff start
-                    x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
-                    guess = x0 + h * v0
-                    guess[self.pinned_index] = pin_now
-                    if contact is not None:
-                        contact = self._contact_potential(x0, guess)
-                    res = self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external, contact=contact)
+                    res, x_hat, contact = self._backward_euler_solve(x0, v0, a0, pin_now, v_pinned, external, contact)
                     self.stats["backward_euler_steps"] += int(self.damped_solver is not self.solver)
                 else:
                     res = self.solver.solve(x_hat, v_hat, guess, v_pinned, external)
@@ -558,24 +570,13 @@ class ShellSimulation:
                     stepper = self._fallback_stepper = LinearlyImplicitStepper(self)
                 if self._last_linear_step != self.stats["steps"] - 1:
                     stepper.forget_contacts()  # its lagged contact state is from an earlier run of fallbacks
-                try:
-                    x, v, a, touching = stepper.step(x0, v0, t1, pin_now, external)
-                except NotPositiveDefiniteError:
-                    raise ShellSimulationError(
-                        f"the shell simulation became unstable at t = {t1:.4g} s (NaN or infinite forces); "
-                        "try more substeps, more damping or a stiffer membrane") from None
+                x, v, a = self._linear_step(stepper, x0, v0, t1, pin_now, external)
                 self._last_linear_step = self.stats["steps"]
                 iterations, refac, converged = iterations + 1, refac + 1, True
                 self.stats["linear_fallback_steps"] += 1
-                self.stats["contacts_in_solve"] += touching
-                self.stats["collisions_resolved"] += touching
-                contact = None  # handled inside the linear solve
             else:
                 if failed:  # the backward Euler fallback of a Newmark step
-                    x_hat, v_hat = predict("BACKWARD_EULER", h, x0, v0, a0)
-                    guess = x0 + h * v0
-                    guess[self.pinned_index] = pin_now
-                    res = self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external)
+                    res, x_hat, _ = self._backward_euler_solve(x0, v0, a0, pin_now, v_pinned, external, None)
                     iterations, refac = iterations + res.iterations, refac + res.refactorisations
                     self.stats["backward_euler_steps"] += 1
                 x, v, a, converged = res.x, res.v, res.a, res.converged
