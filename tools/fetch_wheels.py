@@ -42,22 +42,28 @@ def cache_dir() -> Path:
     return base / f"extension-wheels-{key}"
 
 
-def pins(platform: str | None = None) -> list[str]:
-    """The requirement pins, those of ``platform`` only if given: a pin line may end in
-    ``; platforms = linux-x64 windows-x64`` (a package with wheels for some platforms only)."""
+def pins(platform: str | None = None, python: str | None = None) -> list[str]:
+    """The requirement pins, those of ``platform`` and ``python`` only if given: a pin line may end in
+    conditions ``; platforms = linux-x64 windows-x64`` and ``; pythons = 3.11`` (a package with wheels for
+    some platforms or Pythons only)."""
     out = []
     for ln in PINS.read_text().splitlines():
         ln = ln.split("#")[0].strip()
         if not ln:
             continue
-        req, _, cond = ln.partition(";")
-        if cond:
+        req, *conds = [part.strip() for part in ln.split(";")]
+        keep = True
+        for cond in conds:
             key, _, value = cond.partition("=")
-            if key.strip() != "platforms" or not set(value.split()) <= set(PLATFORMS):
-                raise SystemExit(f"fetch_wheels: cannot read the pin condition {cond.strip()!r}")
-            if platform is not None and platform not in value.split():
-                continue
-        out.append(req.strip())
+            key, values = key.strip(), value.split()
+            allowed = {"platforms": set(PLATFORMS), "pythons": set(PYTHONS)}.get(key)
+            if allowed is None or not values or not set(values) <= allowed:
+                raise SystemExit(f"fetch_wheels: cannot read the pin condition {cond!r}")
+            given = platform if key == "platforms" else python
+            if given is not None and given not in values:
+                keep = False
+        if keep:
+            out.append(req)
     return out
 
 
@@ -71,7 +77,7 @@ def download(dest: Path) -> None:
             cmd = [
                 sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
                 "--only-binary=:all:", "--no-deps", "--platform", tag, "--python-version", py,
-                "--implementation", "cp", "-d", str(dest), *pins(plat),
+                "--implementation", "cp", "-d", str(dest), *pins(plat, py),
             ]
             print(f"fetch_wheels: {plat} cp{py.replace('.', '')}", flush=True)
             subprocess.run(cmd, check=True)

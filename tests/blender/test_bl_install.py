@@ -38,7 +38,7 @@ def test_installed_from_zip_into_isolated_user_dir(addon):
     # the bundled wheels were installed for this Python
     site = USER_DIR / "extensions" / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     assert (site / "scipy").is_dir() and (site / "trimesh").is_dir()
-    assert (site / "cvxopt").is_dir()  # CHOLMOD (shipped for Linux x64 and Windows x64)
+    assert (site / "cvxopt").is_dir()  # CHOLMOD (shipped for Linux x64, Windows x64, and macOS for Python 3.11)
     assert not (site / "numpy").exists()  # Blender's own numpy is used
 
 
@@ -110,3 +110,34 @@ def test_presets_apply(scene):
     preset = Path(sys.modules[MODULE].__file__).parent / "ddg_addon" / "presets" / "flow" / "Strong.py"
     bpy.ops.script.execute_preset(filepath=str(preset), menu_idname="DDG_MT_flow_presets")
     assert bpy.context.object.ddg_flow.step == 5.0 and bpy.context.object.ddg_flow.substeps == 2
+
+
+def test_each_platform_zip_bundles_the_wheels_for_its_platform():
+    """``make build`` writes one zip per platform; each carries scipy and trimesh for both Pythons and the
+    cvxopt (CHOLMOD) wheels that run there: 1.3.3 for Linux x64 and Windows x64 (Python 3.11 and 3.13),
+    1.3.2 for macOS (Python 3.11 only: Blender 4.5–5.0; its Python 3.13 wheels need macOS 14–15). Every
+    bundled wheel's platform tag is the zip's platform; none is numpy."""
+    import os
+    import re
+    import zipfile
+
+    dist = Path(os.environ.get("DDG_DIST", Path(__file__).resolve().parents[2] / "dist"))  # as blender_session
+    tags = {"linux_x64": "manylinux", "windows_x64": "win_amd64", "macos_arm64": "arm64", "macos_x64": "x86_64"}
+    expected_cvxopt = {"linux_x64": {"1.3.3-cp311", "1.3.3-cp313"}, "windows_x64": {"1.3.3-cp311", "1.3.3-cp313"},
+                       "macos_arm64": {"1.3.2-cp311"}, "macos_x64": {"1.3.2-cp311"}}
+    for platform, tag in tags.items():
+        zips = sorted(dist.glob(f"ddg_physics-*-{platform}.zip"))
+        assert zips, f"no zip for {platform} in {dist} (make build)"
+        with zipfile.ZipFile(zips[-1]) as z:
+            wheels = [Path(n).name for n in z.namelist() if n.endswith(".whl")]
+        assert not any(w.startswith("numpy-") for w in wheels)
+        for w in wheels:
+            platform_tag = w[:-4].split("-")[-1]
+            assert platform_tag == "any" or tag in platform_tag, (platform, w)
+            if platform.startswith("macos") and platform_tag != "any":
+                assert platform_tag.startswith("macosx_") and ("x86_64" in platform_tag) == (platform == "macos_x64"), w
+        cvxopt = {"-".join(w.split("-")[1:3]) for w in wheels if w.startswith("cvxopt-")}
+        assert cvxopt == expected_cvxopt[platform], (platform, cvxopt)
+        for py in ("cp311", "cp313"):
+            assert any(re.match(rf"scipy-[\d.]+-{py}-", w) for w in wheels), (platform, py)
+        assert any(w.startswith("trimesh-") for w in wheels)
