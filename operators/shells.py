@@ -848,7 +848,7 @@ class DDG_PT_shell_physics(DDGPhysicsPanel, bpy.types.Panel):
             col.label(text="In contact, Linearly Implicit bakes far faster", icon="INFO")
         if s.integrator != "LINEARLY_IMPLICIT":
             col.prop(s, "jacobian")
-        if default_backend() != "CHOLMOD":  # no cvxopt wheel for this platform and Python (macOS, Blender 5.1+)
+        if default_backend() != "CHOLMOD":  # cvxopt not shipped here, or its wheel needs a newer macOS
             col.label(text="Sparse solver: SuperLU (no CHOLMOD here), bakes are slower", icon="INFO")
         col.prop(s, "substeps")
         col.prop(s, "strain_limit")

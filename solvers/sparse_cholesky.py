@@ -3,8 +3,8 @@ sparsity pattern — the implicit shell steps (ch. 4 §4, ch. 5 §6, ch. 12 §3.
 every substep.
 
 Backend: CHOLMOD (supernodal, AMD order) from the ``cvxopt`` wheel the extension ships where a wheel
-exists (Linux x64 and Windows x64; macOS for Python 3.11, Blender 4.5–5.0); anywhere else, or if it
-fails to load, scipy's SuperLU in symmetric
+exists (Linux x64, Windows x64, macOS — whose Python 3.13 wheels need macOS 14–15); anywhere else,
+or if it fails to load, scipy's SuperLU in symmetric
 mode with a kept minimum-degree order. Measured on the linearly implicit system of a 40 × 40 cotton
 flag (4,800 DOF, 79K nonzeros; 2 shared cores): CHOLMOD 7 ms per numeric factorisation against
 SuperLU's 72 ms; 80 × 80 (19,200 DOF): 40 vs 530 ms. The symbolic analysis (AMD + supernodes, ≈ 5 ms

@@ -42,20 +42,26 @@ def cache_dir() -> Path:
     return base / f"extension-wheels-{key}"
 
 
-def pins(platform: str | None = None, python: str | None = None) -> list[str]:
+def pins(platform: str | None = None, python: str | None = None, with_tags: bool = False) -> list:
     """The requirement pins, those of ``platform`` and ``python`` only if given: a pin line may end in
     conditions ``; platforms = linux-x64 windows-x64`` and ``; pythons = 3.11`` (a package with wheels for
-    some platforms or Pythons only)."""
+    some platforms or Pythons only), and ``; macos = 15.0``: its macOS wheels are fetched for that macOS
+    (newer than the one Blender needs: a wheel that does not load there leaves the add-on its fallback).
+    ``with_tags``: ``(pin, pip platform tag)`` pairs instead (``platform`` must be given)."""
     out = []
     for ln in PINS.read_text().splitlines():
         ln = ln.split("#")[0].strip()
         if not ln:
             continue
         req, *conds = [part.strip() for part in ln.split(";")]
-        keep = True
+        keep, tag = True, PLATFORMS.get(platform)
         for cond in conds:
             key, _, value = cond.partition("=")
             key, values = key.strip(), value.split()
+            if key == "macos" and len(values) == 1 and re.fullmatch(r"\d+\.\d+", values[0]):
+                if platform is not None and platform.startswith("macos"):
+                    tag = re.sub(r"macosx_\d+_\d+", "macosx_" + values[0].replace(".", "_"), tag)
+                continue
             allowed = {"platforms": set(PLATFORMS), "pythons": set(PYTHONS)}.get(key)
             if allowed is None or not values or not set(values) <= allowed:
                 raise SystemExit(f"fetch_wheels: cannot read the pin condition {cond!r}")
@@ -63,7 +69,7 @@ def pins(platform: str | None = None, python: str | None = None) -> list[str]:
             if given is not None and given not in values:
                 keep = False
         if keep:
-            out.append(req)
+            out.append((req, tag) if with_tags else req)
     return out
 
 
@@ -72,15 +78,19 @@ def download(dest: Path) -> None:
     if stamp.exists():
         return
     dest.mkdir(parents=True, exist_ok=True)
-    for plat, tag in PLATFORMS.items():
+    for plat in PLATFORMS:
         for py in PYTHONS:
-            cmd = [
-                sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
-                "--only-binary=:all:", "--no-deps", "--platform", tag, "--python-version", py,
-                "--implementation", "cp", "-d", str(dest), *pins(plat, py),
-            ]
-            print(f"fetch_wheels: {plat} cp{py.replace('.', '')}", flush=True)
-            subprocess.run(cmd, check=True)
+            by_tag: dict[str, list[str]] = {}
+            for req, tag in pins(plat, py, with_tags=True):
+                by_tag.setdefault(tag, []).append(req)
+            for tag, reqs in by_tag.items():
+                cmd = [
+                    sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
+                    "--only-binary=:all:", "--no-deps", "--platform", tag, "--python-version", py,
+                    "--implementation", "cp", "-d", str(dest), *reqs,
+                ]
+                print(f"fetch_wheels: {plat} cp{py.replace('.', '')} ({tag})", flush=True)
+                subprocess.run(cmd, check=True)
     stamp.write_text("ok\n")
 
 

@@ -38,7 +38,7 @@ def test_installed_from_zip_into_isolated_user_dir(addon):
     # the bundled wheels were installed for this Python
     site = USER_DIR / "extensions" / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     assert (site / "scipy").is_dir() and (site / "trimesh").is_dir()
-    assert (site / "cvxopt").is_dir()  # CHOLMOD (shipped for Linux x64, Windows x64, and macOS for Python 3.11)
+    assert (site / "cvxopt").is_dir()  # CHOLMOD (shipped for Linux x64, Windows x64 and macOS)
     assert not (site / "numpy").exists()  # Blender's own numpy is used
 
 
@@ -114,9 +114,9 @@ def test_presets_apply(scene):
 
 def test_each_platform_zip_bundles_the_wheels_for_its_platform():
     """``make build`` writes one zip per platform; each carries scipy and trimesh for both Pythons and the
-    cvxopt (CHOLMOD) wheels that run there: 1.3.3 for Linux x64 and Windows x64 (Python 3.11 and 3.13),
-    1.3.2 for macOS (Python 3.11 only: Blender 4.5–5.0; its Python 3.13 wheels need macOS 14–15). Every
-    bundled wheel's platform tag is the zip's platform; none is numpy."""
+    cvxopt (CHOLMOD) wheels: 1.3.3 for Linux x64 and Windows x64, 1.3.2 for macOS (its Python 3.11 wheels
+    run from macOS 11 / 10.9, its Python 3.13 ones need macOS 15 / 14 — older ones fall back to SuperLU).
+    Every bundled wheel's platform tag is the zip's platform; none is numpy."""
     import os
     import re
     import zipfile
@@ -124,7 +124,7 @@ def test_each_platform_zip_bundles_the_wheels_for_its_platform():
     dist = Path(os.environ.get("DDG_DIST", Path(__file__).resolve().parents[2] / "dist"))  # as blender_session
     tags = {"linux_x64": "manylinux", "windows_x64": "win_amd64", "macos_arm64": "arm64", "macos_x64": "x86_64"}
     expected_cvxopt = {"linux_x64": {"1.3.3-cp311", "1.3.3-cp313"}, "windows_x64": {"1.3.3-cp311", "1.3.3-cp313"},
-                       "macos_arm64": {"1.3.2-cp311"}, "macos_x64": {"1.3.2-cp311"}}
+                       "macos_arm64": {"1.3.2-cp311", "1.3.2-cp313"}, "macos_x64": {"1.3.2-cp311", "1.3.2-cp313"}}
     for platform, tag in tags.items():
         zips = sorted(dist.glob(f"ddg_physics-*-{platform}.zip"))
         assert zips, f"no zip for {platform} in {dist} (make build)"

@@ -96,11 +96,11 @@ def test_bad_arguments():
 
 
 def test_cholmod_is_the_default_where_the_extension_ships_it():
-    """The manifest bundles cvxopt (CHOLMOD) for Linux x64 and Windows x64, and for macOS under Python 3.11:
-    there it must load and be used."""
+    """The manifest bundles cvxopt (CHOLMOD) for Linux x64 and Windows x64, and for macOS (Python 3.11 from
+    macOS 11, Python 3.13 from macOS 14–15): there it must load and be used."""
     shipped = ((sys.platform.startswith("linux") or sys.platform == "win32")
                and platform.machine().lower() in ("x86_64", "amd64")) or (
-        sys.platform == "darwin" and sys.version_info[:2] == (3, 11))
+        sys.platform == "darwin" and (sys.version_info[:2] == (3, 11) or int(platform.mac_ver()[0].split(".")[0]) >= 15))
     if not shipped:
         pytest.skip("no cvxopt wheel is shipped for this platform: SuperLU is the backend there")
     assert default_backend() == "CHOLMOD"
