@@ -53,6 +53,7 @@ import inspect
 import numpy as np
 import scipy.sparse as sp
 
+from .. import geometry as geo
 from ..hinges import hinge_stencils
 from ..sparse_cholesky import NotPositiveDefiniteError, SparseCholesky
 from .block_system import VertexBlockPattern
@@ -101,9 +102,13 @@ def _hinge_gauss_newton(term, x) -> sp.csr_matrix:
 def _psd_hessian(term, x):
     """A term's own Hessian at ``x``, projected to positive semidefinite per element where it can be
     (St. Venant–Kirchhoff: ``hessian(x, project=True)``; its exact Hessian is indefinite under compression)."""
-    if "project" in inspect.signature(term.hessian).parameters:
-        return term.hessian(x, project=True)
-    return term.hessian(x)
+    kind = type(term)
+    if kind not in _PROJECTS_HESSIAN:
+        _PROJECTS_HESSIAN[kind] = "project" in inspect.signature(term.hessian).parameters
+    return term.hessian(x, project=True) if _PROJECTS_HESSIAN[kind] else term.hessian(x)
+
+
+_PROJECTS_HESSIAN: dict[type, bool] = {}  # term type → whether its hessian takes ``project`` (asked once)
 
 
 def psd_stiffness(energy, x) -> sp.csr_matrix:
@@ -155,10 +160,9 @@ class LinearlyImplicitStepper:
         ``(x₁ − x₀)/h`` as backward Euler has them; counted in ``stats['strain_limited_edges']``."""
         sim = self.sim
         if self._edges is None:
-            f = sim.faces
-            e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+            e = geo.unique_edges(sim.faces)[0].astype(np.int64)
             self._edges, self._incidence = e, EdgeIncidence(e, sim.n)
-            self._edge_rest = np.linalg.norm(sim.rest_vertices[e[:, 1]] - sim.rest_vertices[e[:, 0]], axis=1)
+            self._edge_rest = geo.edge_lengths(sim.rest_vertices, e)
             self._inverse_masses = np.where(sim.free, 1.0 / sim.masses, 0.0)
         y, limited, _ = limit_strain(x1, self._edges, self._edge_rest, self._inverse_masses, sim.strain_limit,
                                      incidence=self._incidence)

@@ -79,12 +79,16 @@ def limit_strain(x, edges, rest_lengths, inverse_masses, limit, *, incidence=Non
     lo = (1.0 - limit * (1.0 + tolerance)) * rest_lengths
     hi = (1.0 + limit * (1.0 + tolerance)) * rest_lengths
 
+    movable = w[edges[:, 0]] + w[edges[:, 1]] > 0.0  # an edge with both ends held cannot be corrected
+
     def outside(y, ids):
         d = y[edges[ids, 1]] - y[edges[ids, 0]]
         ln = np.sqrt(np.einsum("ij,ij->i", d, d))
-        return ids[((ln > hi[ids]) | (ln < lo[ids])) & (w[edges[ids, 0]] + w[edges[ids, 1]] > 0.0)]
+        return ids[((ln > hi[ids]) | (ln < lo[ids])) & movable[ids]]
 
-    active = outside(x, np.arange(len(edges)))
+    d = x[edges[:, 1]] - x[edges[:, 0]]  # every edge, once (no index array): the common no-violation step
+    ln = np.sqrt(np.einsum("ij,ij->i", d, d))
+    active = np.flatnonzero(((ln > hi) | (ln < lo)) & movable)
     if len(active) == 0:
         return x, 0, 0
     if incidence is None:

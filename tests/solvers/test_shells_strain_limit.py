@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from mesh_factory import icosphere, sheet
+from solvers.geometry import unique_edges
 from solvers.shells import MATERIAL_PRESETS
 from solvers.shells.contact import ShellColliders
 from solvers.shells.forces import WindField
@@ -12,7 +13,7 @@ from solvers.shells.strain_limit import EdgeIncidence, limit_strain
 
 
 def _edges(f):
-    return np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    return unique_edges(f)[0].astype(np.int64)
 
 
 def _strain(x, e, rest):
