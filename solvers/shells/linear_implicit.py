@@ -39,7 +39,12 @@ tangential velocity reduced by Coulomb friction with the constraint's own impuls
 ``λ = n·(A Δv − b)`` (N·s, outward; ``|Δv_t| ≤ μ λ / m``); one that friction stops sticks: from the next
 substep on its whole velocity is prescribed (the collider's) in the solve, so static friction holds
 the sheet consistently, until the tangential impulse that takes leaves the cone ``μ λ`` and it slides
-again (Baraff & Witkin's lagged stick–slip). A constraint that pulls (``λ < 0``) is left out
+again (Baraff & Witkin's lagged stick–slip). A vertex that broke away slides under kinetic friction: the
+impulse ``μ λ`` against its slide is applied through the step's system, ``Δv_f = (S A S)⁻¹ S p`` (a
+second right-hand side for the kept factor), so what friction takes is the sheet's response — a vertex
+that stiff springs drag along keeps moving, a sheet sliding as a whole slows by ``μ λ / m`` — and it stops
+(sticks again) only where that would turn its slide round. (With ``μ λ / m`` for those too, a stretched
+sheet on a floor stayed stretched for ever: each substep stopped the vertices its springs pull.) A constraint that pulls (``λ < 0``) is left out
 of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
 a vertex leaving the collider is not held to it. Vertices that still end inside the clearance (new
 contacts the guess did not see) are projected out after the step (counted in ``stats['contact_fallbacks']``)
@@ -145,6 +150,7 @@ class LinearlyImplicitStepper:
         self.sim = sim
         self._released = np.zeros(0, np.int64)  # contact vertices whose constraint pulled last substep
         self._sticking = np.zeros(0, np.int64)  # contact vertices held by static friction
+        self._kinetic = np.zeros(0, np.int64)  # contact vertices sliding since they broke away from sticking
         self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
         self.cholesky = None  # SparseCholesky of the preconditioner, analysed on :attr:`narrow`
         self.pattern_setups = 0  # 1, or more if a term coupled vertices outside the pattern (it widens)
@@ -179,6 +185,7 @@ class LinearlyImplicitStepper:
         stepper that did not take the previous substep (:class:`.simulation.ShellSimulation`'s fallback)."""
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
+        self._kinetic = np.zeros(0, np.int64)
 
     def _setup(self, x0) -> None:
         """The vertex-block pattern (every pair of vertices sharing a face or a hinge stencil: all that
@@ -310,14 +317,25 @@ class LinearlyImplicitStepper:
         25 vs 80 ms). At the default 1e-3: about 2 iterations on a cotton flag, 4–6 on paper.
         """
         P = self.blocks
+        if product is None:
+            product = P.matrix(system).__matmul__
         if len(self._dropped) == 0 or not self.use_pcg:
             return self._direct(system, rhs)
         try:
             factor = self.cholesky.factor_values(self.narrow.lower_values(self.preconditioner_blocks(system, held)))
         except NotPositiveDefiniteError:
             return self._pcg_failed(system, rhs)
-        if product is None:
-            product = P.matrix(system).__matmul__
+        self._last_system = (system, product, factor, False)
+        return self._pcg(factor, product, system, rhs)
+
+    def _solve_again(self, rhs: np.ndarray) -> np.ndarray:
+        """An approximate ``system⁻¹ rhs`` ``(3n,)`` for the system of the last :meth:`_solve`: its factor applied
+        once — the direct factor (exact), or the preconditioner's (the system with the hinges' wing-tip
+        couplings lumped: exact on translations, and no conjugate-gradient iterations; for a friction impulse's
+        response, which needs no more)."""
+        return self._last_system[2].solve(rhs)
+
+    def _pcg(self, factor, product, system, rhs):
         tol = self.sim.linear_tolerance
         x = np.zeros_like(rhs)
         r = rhs.copy()
@@ -382,10 +400,13 @@ class LinearlyImplicitStepper:
         """``system⁻¹ rhs`` by the sparse Cholesky factor of the whole pattern (analysed on first use)."""
         P = self.blocks
         if P is self.narrow:
-            return self.cholesky.factor_values(P.lower_values(system)).solve(rhs)
-        if self._wide_cholesky is None:
-            self._wide_cholesky = SparseCholesky(P.lower_matrix_pattern(), block_size=3)
-        return self._wide_cholesky.factor_values(P.lower_values(system)).solve(rhs)
+            factor = self.cholesky.factor_values(P.lower_values(system))
+        else:
+            if self._wide_cholesky is None:
+                self._wide_cholesky = SparseCholesky(P.lower_matrix_pattern(), block_size=3)
+            factor = self._wide_cholesky.factor_values(P.lower_values(system))
+        self._last_system = (system, None, factor, True)
+        return factor.solve(rhs)
 
     def _contacts(self, x0, guess, h):
         """Merged ground + collider contacts of the guess: ``(ids, targets, normals, collider velocities, μ)``.
@@ -457,8 +478,10 @@ class LinearlyImplicitStepper:
         filt[pins] = 0.0
         z[pins] = (pin_now - x0[pins]) / h - v0[pins]
         if contact is not None and len(self._released):
-            # they pulled last substep: free to leave now, unless they are moving in
-            inward = np.einsum("ij,ij->i", v0[contact[0]] - contact[3], contact[2]) < 0.0
+            # they pulled last substep: free to leave now, unless they are moving in (faster than a millionth of
+            # the mean edge per substep: one held still last substep has a velocity of round-off, either sign,
+            # and kept as a contact it was stopped by friction and held again, pulled out each substep for ever)
+            inward = np.einsum("ij,ij->i", v0[contact[0]] - contact[3], contact[2]) < -1e-6 * sim.mean_edge / h
             keep = ~np.isin(contact[0], self._released) | inward
             contact = tuple(c[keep] for c in contact) if keep.any() else None
         stick = np.zeros(0, bool)
@@ -499,6 +522,7 @@ class LinearlyImplicitStepper:
         dv = dv.ravel()
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
+        kinetic_before, self._kinetic = self._kinetic, np.zeros(0, np.int64)
         v1 = v0 + dv.reshape(n, 3)
         n_contacts = 0
         if contact is not None:
@@ -515,13 +539,51 @@ class LinearlyImplicitStepper:
             rel = v1[ids] - cvel
             tangential = rel - np.einsum("ij,ij->i", rel, normal)[:, None] * normal
             speed = np.linalg.norm(tangential, axis=1)
+            sliding = ~stick
+            # those that broke away from sticking (or slide on since): kinetic friction, the impulse μλ against
+            # the slide applied through the step's system — the sheet's response to it, not the vertex's mass
+            # alone, which a vertex that stiff springs drag along would lose its whole velocity to every
+            # substep (μλ/m ≫ its speed), stopped, stuck and broken away again, for ever (measured: a cotton
+            # drape's edges held at +80 % on the sphere); stopped only where that would turn the slide round
+            kinetic = sliding & np.isin(ids, kinetic_before) & (budget > 0.0) & (speed > 0.0)
+            # the others: the vertex's own velocity change μλ/m (a sheet landing or lying still)
+            local = sliding & ~kinetic
             slowing = budget / m[ids]
             scale = np.where(speed > slowing, 1.0 - slowing / np.maximum(speed, 1e-300), 0.0)
-            sliding = ~stick
-            v1[ids[sliding]] -= ((1.0 - scale[sliding])[:, None] * tangential[sliding])
+            v1[ids[local]] -= (1.0 - scale[local])[:, None] * tangential[local]
             # friction took all of it: it sticks now (never without friction: a vertex at rest on a
             # frictionless floor would be held in place for a substep)
-            stopped = sliding & (scale == 0.0) & (budget > 0.0)
+            stopped = local & (scale == 0.0) & (budget > 0.0)
+            if kinetic.any():
+                k_ids = ids[kinetic]
+                direction = tangential[kinetic] / speed[kinetic, None]
+
+                def friction_response(impulse):
+                    p = np.zeros((n, 3))
+                    p[k_ids] = -impulse[:, None] * direction
+                    p[constrained] = np.einsum("kij,kj->ki", constrained_filters, p[constrained])
+                    dv_f = self._solve_again(p.ravel()).reshape(n, 3)
+                    dv_f[constrained] = np.einsum("kij,kj->ki", constrained_filters, dv_f[constrained])
+                    dv_f[ids[stick | stopped]] = 0.0  # (held, or already stopped)
+                    return dv_f
+
+                impulse_k = budget[kinetic]
+                dv_f = friction_response(impulse_k)
+                # where the whole of μλ would more than stop the slide, only what stops it (once more through
+                # the system: an impulse beyond that would jerk the neighbours back with it)
+                slowing = -np.einsum("ij,ij->i", dv_f[k_ids], direction)
+                excess = slowing > speed[kinetic]
+                if excess.any():
+                    impulse_k = np.where(excess, impulse_k * speed[kinetic] / np.maximum(slowing, 1e-300), impulse_k)
+                    dv_f = friction_response(impulse_k)
+                after = tangential + dv_f[ids] - np.einsum("ij,ij->i", dv_f[ids], normal)[:, None] * normal
+                # (1e-3 of its speed left: stopped, up to the solve's tolerance)
+                turned = kinetic & (np.einsum("ij,ij->i", after, tangential) <= 1e-3 * speed * speed)
+                v1 += dv_f
+                v1[ids[turned]] -= after[turned]
+                stopped |= turned
+            broke_away = stick & ~still & (impulse > 0.0)
+            self._kinetic = ids[broke_away | (kinetic & ~stopped)]
             self._sticking = ids[still | stopped]
         x1 = x0 + h * v1
         x1[pins] = pin_now

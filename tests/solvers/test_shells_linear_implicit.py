@@ -146,7 +146,8 @@ def test_the_constant_lumping_is_the_filtered_one_and_bounds_contacts():
     once = stepper.preconditioner_blocks(system, held)
     computed = stepper.preconditioner_blocks(system)
     extra = (once - computed)[stepper.narrow.diagonal]  # lumped diagonal: at least the filtered one
-    assert np.all(np.linalg.eigvalsh(extra) >= -1e-14 * np.abs(computed).max())
+    # (to round-off: the held blocks' σ are subtracted from sums of many — measured −1.7e-14 relative)
+    assert np.all(np.linalg.eigvalsh(extra) >= -1e-13 * np.abs(computed).max())
     A = stepper.blocks.matrix(system).toarray()
     P = stepper.narrow.matrix(once).toarray()
     assert np.linalg.eigvalsh(P - A).min() >= -1e-12 * np.abs(A).max()
@@ -372,7 +373,11 @@ def test_cloth_draped_on_a_sphere_stays_outside_and_on_top(material):
         assert np.linalg.norm(x, axis=1).min() >= 0.3 * np.cos(0.2) + 0.002 + thick - 1e-6
     assert sim.stats["contacts_in_solve"] > 0
     centre = np.argmin(np.linalg.norm(v[:, :2], axis=1))
-    assert np.linalg.norm(x[centre]) == pytest.approx(0.3 + 0.006, abs=0.01)  # resting on the top
+    # resting on the top: the vertices over the top lie on it at the clearance (the centre vertex itself may
+    # ride a fold — 10 cm edges, 1.2 m of cloth on a 0.3 m sphere: measured 1.3 cm above it)
+    top = np.linalg.norm(x[:, :2], axis=1) < 0.1
+    assert top.sum() >= 3 and np.linalg.norm(x[top], axis=1).min() == pytest.approx(0.3 + 0.006, abs=0.005)
+    assert np.linalg.norm(x[centre]) < 0.3 + 0.006 + 0.03
     assert np.linalg.norm(x[centre, :2]) < 0.1  # and it did not slide off (one-diagonal grid: not symmetric)
     assert x[:, 2].min() < 0.2  # the rest hangs down around it
 
@@ -425,6 +430,31 @@ def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
     else:
         assert abs(travel) < 1e-4
     assert ((sim.x - x0) @ normal).min() > -1e-6  # it stays on the slope
+
+
+@pytest.mark.parametrize("mu", [0.3, 1.0])
+@pytest.mark.parametrize("stretch", [1.05, 1.2])
+def test_a_stretched_sheet_on_a_floor_with_friction_contracts(mu, stretch):
+    """A cotton sheet lying on the floor stretched by 5 or 20 %: its tension (about 10⁴ N/m × the strain) is
+    far beyond what friction can hold (μ m g per vertex, millinewtons), so it contracts to its rest size within
+    a few frames and lies still. Friction through the step's system: the vertex's own velocity change μλ/m
+    held it stretched for ever (measured: 3–10 % left after a second, whatever μ) — each substep stopped the
+    vertices the springs pull, which then stuck, broke away and were stopped again."""
+    v, f = sheet(10, 0.5, z=0.0, centre=True)
+    e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    rest = np.linalg.norm(v[e[:, 1]] - v[e[:, 0]], axis=1)
+    x0 = v * [stretch, stretch, 1.0] + [0.0, 0.0, 0.005]
+    sim = ShellSimulation(v, f, initial_vertices=x0, material=MATERIAL_PRESETS["COTTON"], ground_height=0.0,
+                          collision_thickness=0.005, friction=mu, air_damping=0.1, frame_dt=1 / 24, substeps=2,
+                          integrator=LI)
+    for _ in range(12):
+        sim.step()
+    strain = np.abs(np.linalg.norm(sim.x[e[:, 1]] - sim.x[e[:, 0]], axis=1) / rest - 1.0)
+    assert strain.max() < 1e-3
+    assert np.abs(sim.x[:, 2] - 0.005).max() < 1e-6  # on the floor, at its clearance
+    assert np.abs(sim.v).max() < 1e-3
+    centre = np.mean(sim.x[:, :2], axis=0)
+    assert np.abs(centre).max() < 1e-6  # it contracted about its centre, friction or not (symmetric forces)
 
 
 @pytest.mark.parametrize("backend", available_backends())

@@ -115,22 +115,26 @@ def test_linearly_implicit_flag_stays_within_the_strain_limit():
 
 def test_linearly_implicit_drape_keeps_its_edges_within_the_limit():
     """A 20 × 20 cotton sheet dropped on a Collision sphere, Linearly Implicit at 2 substeps, 24 frames: without
-    the limit the contacts' friction holds edges stretched by 25 % at the end (measured), with 10 % none ends
-    outside 10.2 %; the sheet still ends outside the collider's thickness."""
+    the limit the impact stretches edges by 31 % (measured), with 10 % no substep ends with an edge outside
+    10.2 %; the sheet ends outside the collider's thickness either way, and the stretch of the impact is not
+    held by friction: the last frame's longest edge is shorter than the worst one."""
     sv, sf = icosphere(2, 0.3)
     v, f = sheet(20, 0.9, z=0.45, centre=True)
     e = _edges(f)
     rest = np.linalg.norm(v[e[:, 1]] - v[e[:, 0]], axis=1)
-    final = {}
+    peak, final = {}, {}
     for limit in (0.0, 0.1):
         sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=ShellColliders(sv, sf, thickness=0.02),
                               collision_thickness=0.005, friction=0.3, air_damping=0.1, frame_dt=1 / 24, substeps=2,
                               integrator="LINEARLY_IMPLICIT", strain_limit=limit)
-        for _ in range(24):
-            sim.step()
-        final[limit] = float(np.abs(_strain(sim.x, e, rest)).max())
+        worst = 0.0
+        for _ in range(48):
+            sim._substep()
+            worst = max(worst, float(np.abs(_strain(sim.x, e, rest)).max()))
+        peak[limit], final[limit] = worst, float(np.abs(_strain(sim.x, e, rest)).max())
         assert np.linalg.norm(sim.x, axis=1).min() >= 0.3 * np.cos(0.2) + 0.02  # outside the collider's thickness
-    assert final[0.0] > 0.2 and final[0.1] <= 0.1 * 1.02 + 1e-9
+    assert peak[0.0] > 0.2 and peak[0.1] <= 0.1 * 1.02 + 1e-9
+    assert final[0.0] < 0.5 * peak[0.0] and final[0.1] < 0.9 * peak[0.1]
 
 
 def test_the_limit_is_checked():
