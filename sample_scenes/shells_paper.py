@@ -6,12 +6,12 @@ left edge and folds it over to the right round a 0.8 cm radius (170°, frames 10
 it back flat where it started (frames 55 to 80), then turns the held edge up and lifts it by 0.2 m
 (frames 88 to 115), so each sheet hangs from it. The left sheet is plastic (yield angle 20°): hinges
 bent beyond the yield angle move their rest angles toward the bent ones (ch. 4 §5), so it keeps a
-crease across its middle and hangs bent there (measured: 5.6 cm out of its plane at frame 150); the
-right sheet is the same paper without plasticity and hangs nearly flat, still swaying by 2.0 cm. (How far
-it bends back is sensitive to the step: 5.8 cm and 0.45 cm before kinetic friction on the floor went
-through the step's system, 6.4 cm and 0.05 cm before the strain limit (Strain Limit 0.1, the paper preset's),
-6.6 cm at a linear tolerance of 1e-4 instead of the default 1e-3, 3.5 cm with the direct solve used
-before, whose elastic sheet swayed 2.5 cm.) No contact makes the fold —
+crease across its middle and hangs bent there (measured: 7.3 cm out of its plane at frame 150); the
+right sheet is the same paper without plasticity and hangs nearly flat, within 0.3 cm. (How far it
+bends back is sensitive to the step: 5.6 cm and 2.0 cm before all friction on the floor went into the
+solve, 5.8 cm and 0.45 cm before kinetic friction went through the step's system, 6.4 cm and 0.05 cm
+before the strain limit (Strain Limit 0.1, the paper preset's), 6.6 cm at a linear tolerance of 1e-4
+instead of the default 1e-3, 3.5 cm with the direct solve used before, whose elastic sheet swayed 2.5 cm.) No contact makes the fold —
 paper folded by friction over a bar wrinkled (docs/shells_paper_attempts.md).
 Baked with the linearly implicit integrator (paper's membrane, E t = 4·10⁵ N/m, is stiff:
 one factorisation per substep).

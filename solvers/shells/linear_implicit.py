@@ -34,17 +34,19 @@ Constraints enter the solve as a filter (Baraff & Witkin's ``S``, here in the pr
 ``Δv`` prescribed (they follow their track); a vertex that the guess ``x₀ + h (v₀ + h f_ext/m)``
 (gravity and wind alone) brings within the clearance of the ground or a collider, plus a band of a
 tenth of the sheet thickness (:meth:`.contact.ShellColliders.contacts`), has the normal
-component of ``v₁`` relative to the collider prescribed so that it lands on the offset surface, and its
-tangential velocity reduced by Coulomb friction with the constraint's own impulse
-``λ = n·(A Δv − b)`` (N·s, outward; ``|Δv_t| ≤ μ λ / m``); one that friction stops sticks: from the next
-substep on its whole velocity is prescribed (the collider's) in the solve, so static friction holds
-the sheet consistently, until the tangential impulse that takes leaves the cone ``μ λ`` and it slides
-again (Baraff & Witkin's lagged stick–slip). A vertex that broke away slides under kinetic friction: the
-impulse ``μ λ`` against its slide is applied through the step's system, ``Δv_f = (S A S)⁻¹ S p`` (a
-second right-hand side for the kept factor), so what friction takes is the sheet's response — a vertex
-that stiff springs drag along keeps moving, a sheet sliding as a whole slows by ``μ λ / m`` — and it stops
-(sticks again) only where that would turn its slide round. (With ``μ λ / m`` for those too, a stretched
-sheet on a floor stayed stretched for ever: each substep stopped the vertices its springs pull.) A constraint that pulls (``λ < 0``) is left out
+component of ``v₁`` relative to the collider prescribed so that it lands on the offset surface. Coulomb
+friction acts inside the same solve, with the constraint's own impulse ``λ = n·(A Δv − b)`` (N·s,
+outward) lagged by one substep: a sticking vertex — one that stayed within the cone last substep, or a
+new contact at rest relative to the collider — has its whole velocity prescribed (the collider's), so
+static friction holds the sheet consistently, until the tangential impulse that takes leaves the cone
+``μ λ``; then it slides (Baraff & Witkin's lagged stick–slip). A sliding vertex gets the impulse ``μ λ``
+against its slide as a force in the solve (a new contact: ``μ`` times the impulse that stops its approach
+and holds its weight), so what friction takes is the sheet's response — a vertex that stiff springs drag
+along keeps moving, a sheet sliding as a whole slows by ``μ λ / m`` — and where that turned its slide
+round it sticks from the next substep on. No velocity is changed after the solve: a vertex's own velocity
+change (``|Δv_t| ≤ μ λ / m``, the earlier rule) that its stiff springs did not see stored the slide it
+took out as stretch — a stretched cotton sheet on a floor stayed stretched for ever, and one lifted off a
+table by an edge gained up to 0.024 J in a substep and never came to rest. A constraint that pulls (``λ < 0``) is left out
 of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
 a vertex leaving the collider is not held to it. Vertices that still end inside the clearance (new
 contacts the guess did not see) are projected out after the step (counted in ``stats['contact_fallbacks']``)
@@ -150,7 +152,9 @@ class LinearlyImplicitStepper:
         self.sim = sim
         self._released = np.zeros(0, np.int64)  # contact vertices whose constraint pulled last substep
         self._sticking = np.zeros(0, np.int64)  # contact vertices held by static friction
-        self._kinetic = np.zeros(0, np.int64)  # contact vertices sliding since they broke away from sticking
+        self._kinetic = np.zeros(0, np.int64)  # contact vertices sliding under kinetic friction (sorted)
+        self._kinetic_impulse = np.zeros(0)  # their friction μλ (N·s) in the next substep's solve
+        self._kinetic_direction = np.zeros((0, 3))  # and the unit direction of the slide it acts against
         self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
         self.cholesky = None  # SparseCholesky of the preconditioner, analysed on :attr:`narrow`
         self.pattern_setups = 0  # 1, or more if a term coupled vertices outside the pattern (it widens)
@@ -186,6 +190,8 @@ class LinearlyImplicitStepper:
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
         self._kinetic = np.zeros(0, np.int64)
+        self._kinetic_impulse = np.zeros(0)
+        self._kinetic_direction = np.zeros((0, 3))
 
     def _setup(self, x0) -> None:
         """The vertex-block pattern (every pair of vertices sharing a face or a hinge stencil: all that
@@ -325,15 +331,7 @@ class LinearlyImplicitStepper:
             factor = self.cholesky.factor_values(self.narrow.lower_values(self.preconditioner_blocks(system, held)))
         except NotPositiveDefiniteError:
             return self._pcg_failed(system, rhs)
-        self._last_system = (system, product, factor, False)
         return self._pcg(factor, product, system, rhs)
-
-    def _solve_again(self, rhs: np.ndarray) -> np.ndarray:
-        """An approximate ``system⁻¹ rhs`` ``(3n,)`` for the system of the last :meth:`_solve`: its factor applied
-        once — the direct factor (exact), or the preconditioner's (the system with the hinges' wing-tip
-        couplings lumped: exact on translations, and no conjugate-gradient iterations; for a friction impulse's
-        response, which needs no more)."""
-        return self._last_system[2].solve(rhs)
 
     def _pcg(self, factor, product, system, rhs):
         tol = self.sim.linear_tolerance
@@ -405,7 +403,6 @@ class LinearlyImplicitStepper:
             if self._wide_cholesky is None:
                 self._wide_cholesky = SparseCholesky(P.lower_matrix_pattern(), block_size=3)
             factor = self._wide_cholesky.factor_values(P.lower_values(system))
-        self._last_system = (system, None, factor, True)
         return factor.solve(rhs)
 
     def _contacts(self, x0, guess, h):
@@ -491,9 +488,42 @@ class LinearlyImplicitStepper:
             vn = np.einsum("ij,ij->i", target - x0[ids], normal) / h
             filt[ids] = np.eye(3) - normal[:, :, None] * normal[:, None, :]
             z[ids] = (vn - np.einsum("ij,ij->i", v0[ids], normal))[:, None] * normal
-            # static friction: the vertices that stuck last substep move with the collider (all three
-            # components prescribed in the solve) until the tangential impulse that takes exceeds μ λ
+            # friction, all of it in the solve (a velocity change applied to a vertex after it, which its stiff
+            # springs did not see, stored the slide it took out as stretch: measured, a cotton sheet lifted off
+            # a table by an edge gained up to 0.024 J in a substep and never came to rest). Sticking vertices
+            # (those of last substep that stayed within the cone, and new contacts at rest relative to the
+            # collider) move with it: all three components prescribed, until the tangential impulse that takes
+            # exceeds μλ. Sliding vertices get Coulomb's impulse μλ against their slide: λ lagged by a substep
+            # as the cone is; for a new contact, the impulse that stops its approach and holds its weight.
+            rel0 = v0[ids] - cvel
+            normal_speed0 = np.einsum("ij,ij->i", rel0, normal)
+            slide0 = rel0 - normal_speed0[:, None] * normal
+            speed0 = np.linalg.norm(slide0, axis=1)
             stick = np.isin(ids, self._sticking)
+            slip_impulse = np.zeros(len(ids))
+            slip_direction = np.zeros((len(ids), 3))
+            if len(self._kinetic):
+                where = np.minimum(np.searchsorted(self._kinetic, ids), len(self._kinetic) - 1)
+                kinetic = (self._kinetic[where] == ids) & ~stick
+                slip_impulse[kinetic] = self._kinetic_impulse[where[kinetic]]
+                slip_direction[kinetic] = self._kinetic_direction[where[kinetic]]
+            else:
+                kinetic = np.zeros(len(ids), bool)
+            new = ~stick & ~kinetic & (mu > 0.0)
+            at_rest = speed0 <= 1e-6 * sim.mean_edge / h
+            stick |= new & at_rest
+            landing = new & ~at_rest
+            weight = np.maximum(-np.einsum("ij,ij->i", external[ids], normal), 0.0)
+            slip_impulse[landing] = mu[landing] * (m[ids[landing]] * np.maximum(-normal_speed0[landing], 0.0)
+                                                   + h * weight[landing])
+            slip_direction[landing] = slide0[landing] / speed0[landing, None]
+            slipping = kinetic | landing
+            # the slide's direction in today's tangent plane (a collider's normal turns under a sliding vertex)
+            slip_direction -= np.einsum("ij,ij->i", slip_direction, normal)[:, None] * normal
+            length = np.linalg.norm(slip_direction, axis=1)
+            slipping &= length > 1e-9
+            slip_direction[slipping] /= length[slipping, None]
+            b[ids[slipping]] -= slip_impulse[slipping, None] * slip_direction[slipping]
             filt[ids[stick]] = 0.0
             z[ids[stick]] = cvel[stick] + vn[stick, None] * normal[stick] - v0[ids[stick]] \
                 - np.einsum("ij,ij->i", cvel[stick], normal[stick])[:, None] * normal[stick]
@@ -522,69 +552,41 @@ class LinearlyImplicitStepper:
         dv = dv.ravel()
         self._released = np.zeros(0, np.int64)
         self._sticking = np.zeros(0, np.int64)
-        kinetic_before, self._kinetic = self._kinetic, np.zeros(0, np.int64)
+        self._kinetic, self._kinetic_impulse, self._kinetic_direction = np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
         v1 = v0 + dv.reshape(n, 3)
         n_contacts = 0
         if contact is not None:
             ids, target, normal, cvel, mu = contact
             n_contacts = len(ids)
-            reaction = (A_matrix @ dv).reshape(n, 3)[ids] - b[ids]  # the constraint impulse N·s on each contact vertex
+            # the constraint impulse N·s on each contact vertex (normal, and tangential where it sticks; the
+            # sliding ones' friction impulse is in b, not in it)
+            reaction = (A_matrix @ dv).reshape(n, 3)[ids] - b[ids]
             impulse = np.einsum("ij,ij->i", reaction, normal)
-            self._released = ids[impulse < 0.0]
+            pressed = impulse > 0.0
+            self._released = ids[~pressed]
             budget = mu * np.maximum(impulse, 0.0)
-            # sticking vertices: keep sticking while the tangential impulse stays within the cone
-            held = np.linalg.norm(reaction - impulse[:, None] * normal, axis=1)
-            still = stick & (held <= budget) & (impulse > 0.0)
-            # sliding vertices: Coulomb friction on the tangential velocity relative to the collider
+            holding = reaction - impulse[:, None] * normal
+            held = np.linalg.norm(holding, axis=1)
+            # sticking vertices: stick on while the tangential impulse that held them stays within the cone;
+            # beyond it they slide, under μλ against the way the sheet pulled them
+            still = stick & (held <= budget) & pressed
+            broke_away = stick & ~still & pressed & (budget > 0.0)
             rel = v1[ids] - cvel
-            tangential = rel - np.einsum("ij,ij->i", rel, normal)[:, None] * normal
-            speed = np.linalg.norm(tangential, axis=1)
-            sliding = ~stick
-            # those that broke away from sticking (or slide on since): kinetic friction, the impulse μλ against
-            # the slide applied through the step's system — the sheet's response to it, not the vertex's mass
-            # alone, which a vertex that stiff springs drag along would lose its whole velocity to every
-            # substep (μλ/m ≫ its speed), stopped, stuck and broken away again, for ever (measured: a cotton
-            # drape's edges held at +80 % on the sphere); stopped only where that would turn the slide round
-            kinetic = sliding & np.isin(ids, kinetic_before) & (budget > 0.0) & (speed > 0.0)
-            # the others: the vertex's own velocity change μλ/m (a sheet landing or lying still)
-            local = sliding & ~kinetic
-            slowing = budget / m[ids]
-            scale = np.where(speed > slowing, 1.0 - slowing / np.maximum(speed, 1e-300), 0.0)
-            v1[ids[local]] -= (1.0 - scale[local])[:, None] * tangential[local]
-            # friction took all of it: it sticks now (never without friction: a vertex at rest on a
-            # frictionless floor would be held in place for a substep)
-            stopped = local & (scale == 0.0) & (budget > 0.0)
-            if kinetic.any():
-                k_ids = ids[kinetic]
-                direction = tangential[kinetic] / speed[kinetic, None]
-
-                def friction_response(impulse):
-                    p = np.zeros((n, 3))
-                    p[k_ids] = -impulse[:, None] * direction
-                    p[constrained] = np.einsum("kij,kj->ki", constrained_filters, p[constrained])
-                    dv_f = self._solve_again(p.ravel()).reshape(n, 3)
-                    dv_f[constrained] = np.einsum("kij,kj->ki", constrained_filters, dv_f[constrained])
-                    dv_f[ids[stick | stopped]] = 0.0  # (held, or already stopped)
-                    return dv_f
-
-                impulse_k = budget[kinetic]
-                dv_f = friction_response(impulse_k)
-                # where the whole of μλ would more than stop the slide, only what stops it (once more through
-                # the system: an impulse beyond that would jerk the neighbours back with it)
-                slowing = -np.einsum("ij,ij->i", dv_f[k_ids], direction)
-                excess = slowing > speed[kinetic]
-                if excess.any():
-                    impulse_k = np.where(excess, impulse_k * speed[kinetic] / np.maximum(slowing, 1e-300), impulse_k)
-                    dv_f = friction_response(impulse_k)
-                after = tangential + dv_f[ids] - np.einsum("ij,ij->i", dv_f[ids], normal)[:, None] * normal
-                # (1e-3 of its speed left: stopped, up to the solve's tolerance)
-                turned = kinetic & (np.einsum("ij,ij->i", after, tangential) <= 1e-3 * speed * speed)
-                v1 += dv_f
-                v1[ids[turned]] -= after[turned]
-                stopped |= turned
-            broke_away = stick & ~still & (impulse > 0.0)
-            self._kinetic = ids[broke_away | (kinetic & ~stopped)]
-            self._sticking = ids[still | stopped]
+            slide = rel - np.einsum("ij,ij->i", rel, normal)[:, None] * normal
+            speed = np.linalg.norm(slide, axis=1)
+            # sliding vertices: stick from the next substep on where friction turned the slide round (Coulomb's
+            # stop, a substep late); slide on under this substep's μλ otherwise
+            turned = slipping & (np.einsum("ij,ij->i", slide, slip_direction) <= 0.0)
+            stops = turned & pressed & (budget > 0.0)
+            goes = slipping & ~turned & pressed & (budget > 0.0) & (speed > 0.0)
+            going = broke_away | goes
+            direction = np.where(broke_away[:, None], -holding, slide)[going]
+            direction /= np.linalg.norm(direction, axis=1)[:, None]
+            order = np.argsort(ids[going])
+            self._kinetic = ids[going][order]
+            self._kinetic_impulse = budget[going][order]
+            self._kinetic_direction = direction[order]
+            self._sticking = ids[still | stops]
         x1 = x0 + h * v1
         x1[pins] = pin_now
         if sim.strain_limit:

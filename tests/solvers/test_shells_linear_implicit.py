@@ -408,8 +408,10 @@ def _slope(angle, mu):
 @pytest.mark.parametrize("mu,slides", [(0.0, True), (0.2, True), (0.8, False)])
 def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
     """Frictionless: it slides as backward Euler under g sin α (travel g sin α h² k(k + 1)/2 after k steps);
-    μ = 0.2 < tan 20°: it slides under kinetic friction, g (sin α − μ cos α) (the constraint impulse's
-    Coulomb bound on each vertex's tangential velocity change); μ = 0.8 > tan 20°: it stays."""
+    μ = 0.2 < tan 20°: lying at rest, it sticks for its first substep (static friction, checked against the
+    cone after the solve), then slides under kinetic friction, g (sin α − μ cos α) — travel
+    a h² (k − 1) k / 2, the impulse μλ of the previous substep against the slide in each solve;
+    μ = 0.8 > tan 20°: it stays."""
     angle = np.radians(20.0)
     v, f = sheet(4, 0.3, centre=True)
     c, s = np.cos(angle), np.sin(angle)
@@ -424,9 +426,9 @@ def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
     if slides:
         k, h = 48, 1 / 48
         accel = 9.81 * (np.sin(angle) - mu * np.cos(angle))
-        # exact for the rigidly sliding sheet (measured 1e-13; at μ = 0 it was 2 % short while a vertex at
-        # rest counted as stuck by friction — μλ = 0 — and was held for its first substep)
-        assert travel == pytest.approx(accel * h * h * k * (k + 1) / 2, rel=1e-6), travel
+        sliding_steps = k if mu == 0.0 else k - 1  # (frictionless: never held, not even for a substep)
+        # exact for the rigidly sliding sheet (measured 1e-13)
+        assert travel == pytest.approx(accel * h * h * sliding_steps * (sliding_steps + 1) / 2, rel=1e-9), travel
     else:
         assert abs(travel) < 1e-4
     assert ((sim.x - x0) @ normal).min() > -1e-6  # it stays on the slope
@@ -455,6 +457,41 @@ def test_a_stretched_sheet_on_a_floor_with_friction_contracts(mu, stretch):
     assert np.abs(sim.v).max() < 1e-3
     centre = np.mean(sim.x[:, :2], axis=0)
     assert np.abs(centre).max() < 1e-6  # it contracted about its centre, friction or not (symmetric forces)
+
+
+@pytest.mark.parametrize("preset", ["COTTON", "SILK"])
+def test_a_sheet_lifted_off_a_table_by_an_edge_comes_to_rest(preset):
+    """A 0.5 m sheet lying on a table (μ = 0.5) has one edge lifted 0.25 m within a second and then held:
+    it hangs from the edge, its far part on the table, and comes to rest — after the lift the total
+    energy (kinetic, elastic, gravity) never rises from frame to frame by more than a micro-joule, and
+    in the fifth second no vertex moves faster than 1 mm/s. Friction applied after the solve, as a
+    vertex's own velocity change (μλ/m, or the stop of a turned slide), stored the slide it took out as
+    stretch of the stiff membrane: measured, the sheet gained up to 0.024 J in a substep and its edge
+    vertices chattered at 3–8 cm/s for ever."""
+    v, f = sheet(12, 0.5, z=0.005)
+    pinned = v[:, 0] < v[:, 0].min() + 1e-9
+    times = np.append(np.linspace(0.0, 1.0, 25), 100.0)
+    track = np.repeat(v[pinned][None], len(times), axis=0)
+    track[:25, :, 2] += 0.25 * times[:25, None]
+    track[25] = track[24]
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS[preset], ground_height=0.0, collision_thickness=0.005,
+                          friction=0.5, air_damping=0.5, pinned=pinned, pin_track=(times, track),
+                          frame_dt=1 / 24, substeps=2, integrator=LI)
+    m = sim.masses
+
+    def total_energy():
+        return (0.5 * np.einsum("i,ij,ij->", m, sim.v, sim.v) + sim.energy.energy(sim.x)
+                + 9.81 * float(m @ sim.x[:, 2]))
+
+    energies, speeds = [], []
+    for _ in range(120):
+        sim.step()
+        energies.append(total_energy())
+        speeds.append(np.abs(sim.v).max())
+    assert np.diff(energies[25:]).max() < 1e-6
+    assert max(speeds[96:]) < 1e-3
+    assert sim.x[:, 2].min() >= 0.005 - 1e-9  # on the table at its clearance, not in it
+    assert np.sum(sim.x[:, 2] < 0.006) >= 24  # two rows of it and more still lie on the table
 
 
 @pytest.mark.parametrize("backend", available_backends())
