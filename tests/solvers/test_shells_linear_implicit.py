@@ -459,6 +459,31 @@ def test_a_stretched_sheet_on_a_floor_with_friction_contracts(mu, stretch):
     assert np.abs(centre).max() < 1e-6  # it contracted about its centre, friction or not (symmetric forces)
 
 
+def test_a_sheet_sliding_on_a_floor_stops_under_kinetic_friction():
+    """Cotton lying on a floor, thrown sideways at 1 m/s (μ = 0.5, no air): each substep its velocity drops
+    by μ g h — the first by μ times the impulse that holds its weight (a new contact), then by μλ of the
+    previous substep's solve — so after k substeps it is v₀ − k μ g h (backward Euler, the whole sheet
+    alike). The substep whose friction turns the slide round is kept as solved (it moves back by less than
+    μ g h²); from the next on it sticks: velocity exactly zero, where it is, at the clearance."""
+    v, f = sheet(8, 0.4, z=0.005, centre=True)
+    mu, v0, h, g = 0.5, 1.0, 1 / 48, 9.81
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], ground_height=0.0, collision_thickness=0.005,
+                          friction=mu, air_damping=0.0, frame_dt=1 / 24, substeps=2, integrator=LI)
+    sim.v[:, 0] = v0
+    for _ in range(12):
+        sim.step()
+    turning = int(np.floor(v0 / (mu * g * h))) + 1  # the substep that turns it round
+    expected = h * sum(v0 - k * mu * g * h for k in range(1, turning + 1))
+    travel = sim.x[:, 0] - v[:, 0]
+    assert np.abs(travel - expected).max() <= 1e-9 * expected
+    assert np.all(sim.v == 0.0)
+    at_rest = sim.x.copy()
+    for _ in range(12):
+        sim.step()
+    assert np.all(sim.x == at_rest) and np.all(sim.v == 0.0)
+    assert np.abs(sim.x[:, 2] - 0.005).max() < 1e-12
+
+
 @pytest.mark.parametrize("preset", ["COTTON", "SILK"])
 def test_a_sheet_lifted_off_a_table_by_an_edge_comes_to_rest(preset):
     """A 0.5 m sheet lying on a table (μ = 0.5) has one edge lifted 0.25 m within a second and then held:
