@@ -46,8 +46,8 @@ along keeps moving, a sheet sliding as a whole slows by ``μ λ / m`` — and wh
 round it sticks from the next substep on. No velocity is changed after the solve: a vertex's own velocity
 change (``|Δv_t| ≤ μ λ / m``, the earlier rule) that its stiff springs did not see stored the slide it
 took out as stretch — a stretched cotton sheet on a floor stayed stretched for ever, and one lifted off a
-table by an edge gained up to 0.024 J in a substep and never came to rest. A constraint that pulls (``λ < 0``) is left out
-of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
+table by an edge gained up to 0.024 J in a substep and never came to rest. A constraint that pulls
+(``λ < 0``) is left out of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
 a vertex leaving the collider is not held to it. Vertices that still end inside the clearance (new
 contacts the guess did not see) are projected out after the step (counted in ``stats['contact_fallbacks']``)
 and constrained from the next substep on.
@@ -323,17 +323,14 @@ class LinearlyImplicitStepper:
         25 vs 80 ms). At the default 1e-3: about 2 iterations on a cotton flag, 4–6 on paper.
         """
         P = self.blocks
-        if product is None:
-            product = P.matrix(system).__matmul__
         if len(self._dropped) == 0 or not self.use_pcg:
             return self._direct(system, rhs)
         try:
             factor = self.cholesky.factor_values(self.narrow.lower_values(self.preconditioner_blocks(system, held)))
         except NotPositiveDefiniteError:
             return self._pcg_failed(system, rhs)
-        return self._pcg(factor, product, system, rhs)
-
-    def _pcg(self, factor, product, system, rhs):
+        if product is None:
+            product = P.matrix(system).__matmul__
         tol = self.sim.linear_tolerance
         x = np.zeros_like(rhs)
         r = rhs.copy()
@@ -398,12 +395,10 @@ class LinearlyImplicitStepper:
         """``system⁻¹ rhs`` by the sparse Cholesky factor of the whole pattern (analysed on first use)."""
         P = self.blocks
         if P is self.narrow:
-            factor = self.cholesky.factor_values(P.lower_values(system))
-        else:
-            if self._wide_cholesky is None:
-                self._wide_cholesky = SparseCholesky(P.lower_matrix_pattern(), block_size=3)
-            factor = self._wide_cholesky.factor_values(P.lower_values(system))
-        return factor.solve(rhs)
+            return self.cholesky.factor_values(P.lower_values(system)).solve(rhs)
+        if self._wide_cholesky is None:
+            self._wide_cholesky = SparseCholesky(P.lower_matrix_pattern(), block_size=3)
+        return self._wide_cholesky.factor_values(P.lower_values(system)).solve(rhs)
 
     def _contacts(self, x0, guess, h):
         """Merged ground + collider contacts of the guess: ``(ids, targets, normals, collider velocities, μ)``.
@@ -488,13 +483,10 @@ class LinearlyImplicitStepper:
             vn = np.einsum("ij,ij->i", target - x0[ids], normal) / h
             filt[ids] = np.eye(3) - normal[:, :, None] * normal[:, None, :]
             z[ids] = (vn - np.einsum("ij,ij->i", v0[ids], normal))[:, None] * normal
-            # friction, all of it in the solve (a velocity change applied to a vertex after it, which its stiff
-            # springs did not see, stored the slide it took out as stretch: measured, a cotton sheet lifted off
-            # a table by an edge gained up to 0.024 J in a substep and never came to rest). Sticking vertices
-            # (those of last substep that stayed within the cone, and new contacts at rest relative to the
-            # collider) move with it: all three components prescribed, until the tangential impulse that takes
-            # exceeds μλ. Sliding vertices get Coulomb's impulse μλ against their slide: λ lagged by a substep
-            # as the cone is; for a new contact, the impulse that stops its approach and holds its weight.
+            # friction, all of it in the solve (module docstring): sticking vertices (those of last substep that
+            # stayed within the cone, and new contacts at rest relative to the collider) move with it, all three
+            # components prescribed; sliding ones get Coulomb's impulse μλ against their slide, λ lagged by a
+            # substep as the cone is (a new contact's: the impulse that stops its approach and holds its weight)
             rel0 = v0[ids] - cvel
             normal_speed0 = np.einsum("ij,ij->i", rel0, normal)
             slide0 = rel0 - normal_speed0[:, None] * normal
@@ -550,9 +542,7 @@ class LinearlyImplicitStepper:
         # iterative solve's tolerance (S = I and z = 0 elsewhere)
         dv[constrained] = np.einsum("kij,kj->ki", constrained_filters, dv[constrained]) + z[constrained]
         dv = dv.ravel()
-        self._released = np.zeros(0, np.int64)
-        self._sticking = np.zeros(0, np.int64)
-        self._kinetic, self._kinetic_impulse, self._kinetic_direction = np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
+        self.forget_contacts()  # (this substep's, below)
         v1 = v0 + dv.reshape(n, 3)
         n_contacts = 0
         if contact is not None:
