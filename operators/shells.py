@@ -40,7 +40,7 @@ from ..ddg_addon.bake import BakeError, BakeJob, BakeOperatorMixin, scene_frames
 from ..ddg_addon.panels import DDGPhysicsPanel
 from ..ddg_addon.polls import active_object_poll
 from ..ddg_addon.registry import BakeEntry, register_bake, unregister_bake
-from ..solvers import shells
+from ..solvers import geometry, shells
 from ..solvers.sparse_cholesky import default_backend
 
 PREFIX = "ddg_shell_"
@@ -737,6 +737,19 @@ def convergence_reports(named_sims) -> list[tuple[str, str]]:
                 hint = ", ".join(tries[:-1]) + ", or " + tries[-1]
             out.append(("WARNING", f"{name}: {bad} of {steps} substeps stopped before Newton converged "
                                    f"({title}); those frames may be inaccurate — try {hint}"))
+        limited = int(stats.get("strain_limited_edges", 0))
+        faces = getattr(sim, "faces", None)
+        if limited and steps and faces is not None:
+            # measured (cotton draped on a sphere, Linearly Implicit, 48 frames): 80 × 80 vertices at 2 substeps,
+            # 3 % of the edges per substep pulled back and a 99th-percentile strain of 10 % at the end; at 4
+            # substeps 0.27 % and 1.6 %; 40 × 40 at 2: 0.43 % and 1.9 %; the benchmark's flags 0.19–0.28 %
+            n_edges = len(geometry.unique_edges(np.asarray(faces))[0])
+            per_substep = limited / steps
+            if per_substep > 0.01 * n_edges:
+                out.append(("WARNING", f"{name}: on average {per_substep:.3g} of its {n_edges} edges per substep came "
+                                       f"out of the linear step stretched or shrunk beyond the strain limit "
+                                       f"({sim.strain_limit:g}) and were pulled back: the substeps are long for "
+                                       f"this mesh (fine cloth in contact) — try more substeps"))
     return out
 
 

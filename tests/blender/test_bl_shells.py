@@ -632,8 +632,9 @@ def test_convergence_reports_name_what_ran_and_what_to_try(addon_module):
 
     reports = addon_module("operators.shells").convergence_reports
 
-    def sim(integrator="NEWMARK", wind=(), jacobian="CONSTANT", **stats):
-        return SimpleNamespace(integrator=integrator, wind=wind, jacobian=jacobian, stats={"steps": 46, **stats})
+    def sim(integrator="NEWMARK", wind=(), jacobian="CONSTANT", faces=None, strain_limit=0.0, **stats):
+        return SimpleNamespace(integrator=integrator, wind=wind, jacobian=jacobian, faces=faces,
+                               strain_limit=strain_limit, stats={"steps": 46, **stats})
 
     (level, text), = reports([("Flag", sim(wind=("gusts",), linear_fallback_steps=45))])
     assert level == "WARNING" and text.startswith("Flag: 45 of 46 substeps were redone by the linearly implicit step")
@@ -647,3 +648,13 @@ def test_convergence_reports_name_what_ran_and_what_to_try(addon_module):
     assert text.endswith("try more substeps")
     both = reports([("A", sim(linear_fallback_steps=20, unconverged_steps=1)), ("B", sim())])
     assert [t.split(":")[0] for _, t in both] == ["A", "A"]
+    # the strain limit pulling back more than 1 % of the edges per substep: too long a substep for the mesh
+    two_triangles = [[0, 1, 2], [0, 2, 3]]  # 5 edges
+
+    def limited(k):
+        return sim(integrator="LINEARLY_IMPLICIT", faces=two_triangles, strain_limit=0.1, strain_limited_edges=k)
+
+    (level, text), = reports([("Drape", limited(46))])
+    assert level == "WARNING" and text.startswith("Drape: on average 1 of its 5 edges per substep")
+    assert "strain limit (0.1)" in text and text.endswith("try more substeps")
+    assert reports([("Drape", limited(2))]) == []  # 2 in 46 substeps: under 1 % of the edges
