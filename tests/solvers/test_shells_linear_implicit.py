@@ -439,7 +439,7 @@ def test_friction_holds_a_sheet_on_a_slope_only_when_high(mu, slides):
 def test_a_stretched_sheet_on_a_floor_with_friction_contracts(mu, stretch):
     """A cotton sheet lying on the floor stretched by 5 or 20 %: its tension (about 10⁴ N/m × the strain) is
     far beyond what friction can hold (μ m g per vertex, millinewtons), so it contracts to its rest size within
-    a few frames and lies still. Friction through the step's system: the vertex's own velocity change μλ/m
+    a few frames and lies still. Friction inside the step's solve: the vertex's own velocity change μλ/m after it
     held it stretched for ever (measured: 3–10 % left after a second, whatever μ) — each substep stopped the
     vertices the springs pull, which then stuck, broke away and were stopped again."""
     v, f = sheet(10, 0.5, z=0.0, centre=True)
