@@ -43,14 +43,14 @@ static friction holds the sheet consistently, until the tangential impulse that 
 against its slide as a force in the solve (a new contact: ``μ`` times the impulse that stops its approach
 and holds its weight), so what friction takes is the sheet's response — a vertex that stiff springs drag
 along keeps moving, a sheet sliding as a whole slows by ``μ λ / m`` — and where that turned its slide
-round it sticks from the next substep on. No velocity is changed after the solve: a vertex's own velocity
-change (``|Δv_t| ≤ μ λ / m``, the earlier rule) that its stiff springs did not see stored the slide it
-took out as stretch — a stretched cotton sheet on a floor stayed stretched for ever, and one lifted off a
-table by an edge gained up to 0.024 J in a substep and never came to rest. A constraint that pulls
-(``λ < 0``) is left out of the next substep (Baraff & Witkin's release, lagged by one substep so each substep factorises once):
-a vertex leaving the collider is not held to it. Vertices that still end inside the clearance (new
-contacts the guess did not see) are projected out after the step (counted in ``stats['contact_fallbacks']``)
-and constrained from the next substep on.
+round it sticks from the next substep on. Friction changes no velocity after the solve: a vertex's own
+velocity change (``|Δv_t| ≤ μ λ / m``, the earlier rule) that its stiff springs did not see stored the
+slide it took out as stretch — a stretched cotton sheet on a floor stayed stretched for ever, and one
+lifted off a table by an edge gained up to 0.024 J in a substep and never came to rest. A constraint that
+pulls (``λ < 0``) is left out of the next substep (Baraff & Witkin's release, lagged by one substep so
+each substep factorises once): a vertex leaving the collider is not held to it. Vertices that still end
+inside the clearance (new contacts the guess did not see) are projected out after the step (counted in
+``stats['contact_fallbacks']``) and constrained from the next substep on.
 """
 
 from __future__ import annotations

@@ -5,9 +5,10 @@ A linearly implicit step (:mod:`.linear_implicit`) sees each spring only along i
 start, so an edge that turns by φ within the step comes out stretched by ``1/cos φ − 1`` with no force
 against it in the solve (25° gives 10 %). Measured on the cloth benchmark's 40 × 40 cotton scenes at 2
 substeps per frame: on the flag in wind the largest stretch added within a substep is 10 % in half of the
-substeps and up to 60 %; on the drape landing on a sphere the stretches reach 35–80 % and the contacts'
-static friction then holds them (the last frame: 1 % of the edges over 35 %, the longest 82 %), where the
-nonlinear backward Euler solve of the same steps keeps every edge within 0.2 %.
+substeps and up to 60 %; on the drape landing on a sphere the stretches reach 35–80 % (while friction was
+applied after the solve, the contacts' static friction then held them: at the last frame 1 % of the edges
+over 35 %, the longest 82 %), where the nonlinear backward Euler solve of the same steps keeps every edge
+within 0.2 %.
 
 After the step each edge outside the band is brought back to its edge, its two ends moved along it in
 inverse proportion to their masses (Provot 1995, "Deformation constraints in a mass-spring model to
