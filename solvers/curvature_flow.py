@@ -9,8 +9,11 @@ the mass matrix ``M_t`` (mixed Voronoi areas, lumped) follows the surface,
     (M_t + τ L₀) x_{t+1} = M_t x_t,
 
 which is unconditionally stable and does not develop the cotan singularities
-of the plain flow. ``L₀`` is assembled once; only the diagonal changes, and
-the system is factorised per step (``splu``; scipy ships no sparse Cholesky).
+of the plain flow. ``L₀`` is assembled once; only the diagonal changes, so
+the SPD system keeps its pattern: its sparse Cholesky analysis (CHOLMOD, from
+the shipped cvxopt; :mod:`solvers.sparse_cholesky`) is done once and only the
+numeric factorisation is redone per step (SuperLU's LU where CHOLMOD is not
+available or a step's matrix is not positive definite).
 
 The step is dimensionless: ``τ = step · h̄²`` with ``h̄`` the rest mean edge
 length, so ``step = 1`` smooths features about one edge wide per frame on any
@@ -26,6 +29,7 @@ import scipy.sparse.linalg as spla
 from . import geometry as geo
 from .measures import count_boundary_loops, enclosed_volume
 from .mesh_checks import validate_triangle_mesh
+from .sparse_cholesky import NotPositiveDefiniteError, SparseCholesky
 
 __all__ = ["CurvatureFlow"]
 
@@ -79,6 +83,7 @@ class CurvatureFlow:
         L = geo.cotan_laplacian(vertices, faces)
         self._L_ff = L[self.free][:, self.free].tocsc()
         self._L_fc = L[self.free][:, np.flatnonzero(fixed)].tocsc()
+        self._cholesky = SparseCholesky()  # analysed on the first step's matrix; every later one has its pattern
         self.frames_done = 0
 
     def _substep(self):
@@ -88,7 +93,11 @@ class CurvatureFlow:
         A = (sp.diags(mass[f]) + self.tau * self._L_ff).tocsc()
         rhs = mass[f, None] * x[f] - self.tau * (self._L_fc @ x[self.fixed])
         x_new = x.copy()
-        x_new[f] = spla.splu(A).solve(rhs)
+        if len(f):
+            try:
+                x_new[f] = self._cholesky.factor(A).solve(rhs)
+            except NotPositiveDefiniteError:  # (M_t > 0 and L₀ ⪰ 0: only for a degenerate or non-finite state)
+                x_new[f] = spla.splu(A).solve(rhs)
         if self.preserve_volume:
             vol = enclosed_volume(x_new, self.faces)
             if vol > 0:

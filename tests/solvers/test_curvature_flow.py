@@ -71,3 +71,25 @@ def test_torus_flow_stays_finite():
     for x in flow.iter_frames(3):
         assert np.isfinite(x).all()
     assert measures.genus(f, len(v)) == 1
+
+
+def test_each_step_solves_the_backward_euler_system_with_one_analysis():
+    """(M_t + τ L₀) x_{t+1} = M_t x_t to round-off at every step (against SuperLU); the sparse Cholesky's
+    analysis is done once — only the mass diagonal changes, the pattern stays — and one numeric
+    factorisation per step."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from solvers import geometry as geo
+
+    v, f = _noisy_sphere(3)
+    flow = CurvatureFlow(v, f, step=1.0, preserve_volume=False)
+    L = geo.cotan_laplacian(v, f)
+    for _ in range(3):
+        x = flow.positions
+        mass = geo.mixed_voronoi_areas(x, f)
+        expected = spla.splu((sp.diags(mass) + flow.tau * L).tocsc()).solve(mass[:, None] * x)
+        flow.step()
+        assert np.abs(flow.positions - expected).max() < 1e-12 * np.abs(expected).max()
+    assert flow._cholesky.analyses == 1
+    assert flow._cholesky.factorisations == 3
