@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..sparse_cholesky import NotPositiveDefiniteError, SparseCholesky, default_backend
 from . import energy as en
 from .intrinsic import Triangulation
 
@@ -106,13 +107,23 @@ def check_gauss_bonnet(theta_target: np.ndarray, fixed: np.ndarray, n_faces: int
             )
 
 
-def factorize_spd(A: sp.spmatrix):
-    """Sparse LU of a symmetric positive (semi)definite matrix with a symmetric ordering; returns ``solve``.
+def factorize_spd(A: sp.spmatrix, cholesky: SparseCholesky | None = None):
+    """``solve`` (``b ↦ A⁻¹ b``, ``b`` ``(N,)`` or ``(N, k)``) for a symmetric positive (semi)definite ``A``.
 
-    Retries with a tiny diagonal shift (1e-12 of the mean diagonal) if the
-    matrix is numerically singular (degenerate triangles contribute no weights).
+    A sparse Cholesky factor (CHOLMOD, from the shipped cvxopt: :mod:`solvers.sparse_cholesky`) where it
+    is available and ``A`` is positive definite — ``cholesky``, a :class:`SparseCholesky` kept across calls,
+    reuses its analysis while the pattern stays (Newton's Hessians between flips); the returned ``solve``
+    then uses its latest factor. Otherwise SuperLU's LU with a symmetric ordering, retried with a tiny
+    diagonal shift (1e-12 of the mean diagonal) if the matrix is numerically singular (degenerate
+    triangles contribute no weights).
     """
     A = A.tocsc()
+    if A.shape[0] and default_backend() == "CHOLMOD":
+        chol = SparseCholesky() if cholesky is None else cholesky
+        try:
+            return chol.factor(A).solve
+        except NotPositiveDefiniteError:
+            pass
     opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     try:
         return spla.splu(A, **opts).solve
@@ -174,6 +185,7 @@ def solve_conformal(
     history: list = []
     degenerate_history: list = []
     last_factor = [None]
+    cholesky = SparseCholesky() if default_backend() == "CHOLMOD" else None  # its analysis kept between flips
     last_eval: dict = {}
 
     def evaluate(t: Triangulation, u_var):
@@ -228,7 +240,7 @@ def solve_conformal(
             else:
                 cot = en.triangle_cotangents(cl)
                 H = Pf.T @ en.cotan_matrix(t.faces, cot, n, scale=0.25) @ Pf
-                solve_h = factorize_spd(H)
+                solve_h = factorize_spd(H, cholesky)
                 last_factor[0] = solve_h
             d = solve_h(-gf)
             if not np.all(np.isfinite(d)):

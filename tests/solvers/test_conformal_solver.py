@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from mesh_factory import grid_disk, icosphere, random_rotation, torus
 from solvers import geometry
@@ -316,6 +317,32 @@ def test_chord_newton_converges_with_one_factorisation():
     chord = solve_conformal(tri, np.full(len(v), 2 * np.pi), fixed, u0=start, tol=1e-12, chord=True)
     assert chord.converged and np.abs(chord.u - exact.u).max() < 1e-10
     assert chord.iterations >= exact.iterations  # linear against quadratic convergence
+
+
+def test_factorize_spd_keeps_its_analysis_and_handles_a_singular_hessian():
+    """factorize_spd solves eq. (10)'s Hessian as SuperLU does (1e-10), a kept SparseCholesky analyses a
+    pattern once for every Newton Hessian on it, and a singular (semidefinite) matrix — the free Hessian
+    of an unpinned disk, constants in its kernel — still gets a solve (SuperLU with the shift)."""
+    import scipy.sparse.linalg as spla
+
+    from solvers.sparse_cholesky import SparseCholesky, default_backend
+
+    v, f, tri, bnd, res, H, area = _solved_cap(3, 0.5)
+    interior = np.flatnonzero(~bnd)
+    A = sp.csc_matrix(H)[interior][:, interior]
+    b = np.random.default_rng(3).standard_normal(len(interior))
+    expected = spla.splu(A).solve(b)
+    chol = SparseCholesky() if default_backend() == "CHOLMOD" else None
+    for scale in (1.0, 2.0, 0.5):  # same pattern, new values: one analysis
+        x = factorize_spd(scale * A, chol)(b)
+        assert np.abs(x - expected / scale).max() < 1e-10 * np.abs(expected / scale).max()
+    if chol is not None:
+        assert chol.analyses == 1 and chol.factorisations == 3
+    singular = sp.csc_matrix(H)  # every vertex free: constants are in the kernel
+    solve = factorize_spd(singular, chol)
+    rhs = singular @ np.random.default_rng(4).standard_normal(singular.shape[0])  # in the range
+    y = solve(rhs)
+    assert np.all(np.isfinite(y)) and np.abs(singular @ y - rhs).max() < 1e-6 * np.abs(rhs).max()
 
 
 def test_area_rule_predicts_the_re_solved_area_distortion(monkeypatch):
