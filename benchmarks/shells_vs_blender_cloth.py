@@ -52,7 +52,9 @@ against 80 (16×): whether more steps would ever bring Blender's cloth within 1 
 ``ours_max_strain`` / ``blender_max_strain``: the largest ``| |e|/|ē| − 1 |`` over the
 grid's edges at the last frame (how far either cloth stretches or shrinks an edge;
 cotton's own strain under these loads is a few tenths of a percent), and
-``ours_p99_strain`` / ``blender_p99_strain`` the 99th percentile.
+``ours_p99_strain`` / ``blender_p99_strain`` the 99th percentile; ``*_peak_p99_strain`` / ``*_peak_max_strain``
+the largest of those over every frame (the landing or a gust, not only the end; ours from the perturbed
+run, Blender's from one more untimed run at quality 5).
 
 Prints one JSON object as the last line.
 """
@@ -177,7 +179,26 @@ def time_blender(scene, obj, frames):
     return 1000.0 * elapsed / (frames - 1), co.reshape(-1, 3)
 
 
-def time_ours(shells_op, obj, frames, substeps, perturbation=0.0):
+def blender_strain_history(scene, obj, frames):
+    """``(p99 (frames − 1,), max (frames − 1,))`` of :func:`edge_strains` of Blender's cloth at every frame after
+    the first (an untimed run: reading the evaluated mesh each frame costs time)."""
+    scene.frame_set(1)
+    p99, peak = [], []
+    for f in range(2, frames + 1):
+        scene.frame_set(f)
+        ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        me = ev.to_mesh()
+        co = np.empty(3 * len(me.vertices), np.float32)
+        me.vertices.foreach_get("co", co)
+        ev.to_mesh_clear()
+        strain = edge_strains(obj, co.reshape(-1, 3))
+        p99.append(float(np.percentile(strain, 99)))
+        peak.append(float(strain.max()))
+    scene.frame_set(1)
+    return np.array(p99), np.array(peak)
+
+
+def time_ours(shells_op, obj, frames, substeps, perturbation=0.0, strain_history=None):
     obj.ddg_shell.substeps = substeps
     t_setup = time.perf_counter()
     setup = shells_op.build_simulation(bpy.context, obj)
@@ -193,6 +214,9 @@ def time_ours(shells_op, obj, frames, substeps, perturbation=0.0):
     x = None
     for _ in range(frames - 1):
         x = sim.step()
+        if strain_history is not None:  # (an untimed run: its time is not reported)
+            strain = edge_strains(obj, x)
+            strain_history.append((float(np.percentile(strain, 99)), float(strain.max())))
     elapsed = time.perf_counter() - t0
     if not np.isfinite(x).all():
         raise SystemExit(f"our simulation produced NaN at {substeps} substeps")
@@ -259,7 +283,9 @@ def main():
     ours_ms = min(ours_runs)
     _, x_fine, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, 4 * substeps)
     deviation = float(np.linalg.norm(x - x_fine, axis=1).max() / SIZE)
-    _, x_perturbed, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, substeps, PERTURBATION)
+    ours_history = []  # per frame, from the perturbed run (1e-7 m changes no strain visibly: it is untimed)
+    _, x_perturbed, _, _ = time_ours(shells_op, objs["DDGShell"], args.frames, substeps, PERTURBATION, ours_history)
+    blender_history = None if args.skip_blender else blender_strain_history(scene, objs["BlenderCloth"], args.frames)
     perturbation_deviation = float(np.linalg.norm(x - x_perturbed, axis=1).max() / SIZE)
     result = {
         "verts": args.grid * args.grid,
@@ -288,6 +314,12 @@ def main():
         blender_strain = edge_strains(objs["BlenderCloth"], co_blender)
         result["blender_max_strain"] = round(float(blender_strain.max()), 5)
         result["blender_p99_strain"] = round(float(np.percentile(blender_strain, 99)), 5)
+    ours_history = np.array(ours_history)
+    result["ours_peak_p99_strain"] = round(float(ours_history[:, 0].max()), 5)
+    result["ours_peak_max_strain"] = round(float(ours_history[:, 1].max()), 5)
+    if blender_history is not None:
+        result["blender_peak_p99_strain"] = round(float(blender_history[0].max()), 5)
+        result["blender_peak_max_strain"] = round(float(blender_history[1].max()), 5)
     result["strain_limit"] = objs["DDGShell"].ddg_shell.strain_limit
     if isinstance(stats, dict):
         result["ours_stats"] = {k: v for k, v in stats.items() if isinstance(v, (int, float, str))}
