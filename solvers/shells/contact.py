@@ -656,33 +656,75 @@ class ContactPotential:
         (``radius`` the triangle's largest centroid-to-corner distance) exceeds the distance to the slot's
         nearest triangle of the last call cannot be (nor tie with) the nearest one. Same result as measuring
         every pair (tested); a cotton drape over 1,600 vertices: 8 % of the pairs measured, Newmark's contact
-        Newton 2× faster."""
+        Newton 2× faster.
+
+        Nor are the slots that cannot act: one measured at ``d_m > 0`` from ``p_m`` is at least
+        ``d_m − |p − p_m|`` away now (the distance to the triangles is 1-Lipschitz), so while that exceeds
+        its ``d̂`` its penalty, force and stiffness are zero and it is not measured again (it returns that
+        bound as ``d``, its last normal and a zero ``∇²d``). Of the line search's many evaluations, most
+        slots of a sheet landing on a sphere are such (about 1,400 slots, 300 acting: frames 6–12 of a
+        40 × 40 cotton drape with Newmark 1.4–1.9× faster, 24 frames 1.25–1.4×, the last state the same bit
+        for bit); results are unchanged, except for a slot whose side would flip
+        beside an open boundary (see :func:`point_triangle_distance`) while it is farther than ``d̂``: it
+        stays without the penalty that flip would have switched on."""
         c = self.coll
         ps = c["pair_slot"]
-        p = x[c["vertices"][ps]]
         if "radius" not in c:  # per pair, once
             centroid = (c["a"] + c["b"] + c["c"]) / 3.0
             c["centroid"] = centroid
             c["radius"] = np.max(np.linalg.norm(np.stack([c["a"], c["b"], c["c"]]) - centroid, axis=2), axis=0)
             c["first_pair"] = np.flatnonzero(np.concatenate([[True], ps[1:] != ps[:-1]]))  # pairs grouped by slot
         k = len(c["vertices"])
+        pos = x[c["vertices"]]  # (k, 3)
+        d_out = np.empty(k)
+        n_out = np.empty((k, 3))
+        measured = getattr(self, "_measured", None)  # (d_m, p_m, n_m) of each slot's last measurement
+        if measured is None:
+            need = np.arange(k)
+        else:
+            d_m, p_m, n_m = measured
+            bound_now = d_m - np.linalg.norm(pos - p_m, axis=1)
+            idle = bound_now > c["d_hat"]
+            d_out[idle], n_out[idle] = bound_now[idle], n_m[idle]
+            need = np.flatnonzero(~idle)
+        if len(need) == 0:
+            return d_out, n_out, (np.zeros((k, 3, 3)) if with_hessian else None)
         seed = getattr(self, "_nearest_pair", None)
         if seed is None:
             seed = c["first_pair"]
-        q, _ = closest_points_barycentric(p[seed], c["a"][seed], c["b"][seed], c["c"][seed])
-        bound = np.linalg.norm(p[seed] - q, axis=1)  # (k,) the distance to beat
-        lower = np.linalg.norm(p - c["centroid"], axis=1) - c["radius"]
-        slack = 1e-9 * (bound[ps] + c["radius"])  # round-off of the bound
-        keep = np.flatnonzero(lower <= bound[ps] + slack)
+        seed = seed[need]
+        if len(need) < k:
+            wanted = np.zeros(k, bool)
+            wanted[need] = True
+            sel = np.flatnonzero(wanted[ps])
+        else:
+            sel = np.arange(len(ps))
+        q, _ = closest_points_barycentric(pos[need], c["a"][seed], c["b"][seed], c["c"][seed])
+        bound = np.full(k, np.inf)
+        bound[need] = np.linalg.norm(pos[need] - q, axis=1)  # the distance to beat
+        p = pos[ps[sel]]
+        lower = np.linalg.norm(p - c["centroid"][sel], axis=1) - c["radius"][sel]
+        slack = 1e-9 * (bound[ps[sel]] + c["radius"][sel])  # round-off of the bound
+        keep = sel[lower <= bound[ps[sel]] + slack]
         pk = ps[keep]
-        out = point_triangle_distance(p[keep], c["a"][keep], c["b"][keep], c["c"][keep], with_hessian)
+        out = point_triangle_distance(x[c["vertices"][pk]], c["a"][keep], c["b"][keep], c["c"][keep], with_hessian)
         d, nrm = out[0], out[1]
         # nearest kept candidate per slot by unsigned distance (kept pairs stay grouped by slot, in order)
         best = _first_minimum_per_group(np.abs(d), pk)
-        assert len(best) == k
-        self._nearest_pair = keep[best]
-        H = out[3][best] if with_hessian else None
-        return d[best], nrm[best], H
+        assert len(best) == len(need)
+        nearest = c["first_pair"].copy() if getattr(self, "_nearest_pair", None) is None else self._nearest_pair
+        nearest[need] = keep[best]
+        self._nearest_pair = nearest
+        d_out[need], n_out[need] = d[best], nrm[best]
+        if measured is None:
+            self._measured = (d_out.copy(), pos.copy(), n_out.copy())
+        else:
+            d_m[need], p_m[need], n_m[need] = d[best], pos[need], nrm[best]
+        H = None
+        if with_hessian:
+            H = np.zeros((k, 3, 3))
+            H[need] = out[3][best]
+        return d_out, n_out, H
 
     def _slots(self, x, with_hessian=False):
         """Per slot ``(gap = d̂ − d (k,), normal ∇d (k, 3), ∇²d (k, 3, 3) or None)`` (the last one is cached)."""

@@ -487,8 +487,10 @@ def test_candidate_pairs_with_per_point_bounds_are_exactly_the_brute_force_ones(
 
 def test_nearest_collider_triangle_pruning_matches_measuring_every_candidate():
     """The contact potential measures only the candidates whose centroid bound can beat the nearest one of
-    the last evaluation: distances, normals and Hessians equal measuring every candidate pair, over
-    iterates that move the sheet across the sphere's triangles."""
+    the last evaluation, and only the slots that can act: distances, normals and Hessians equal measuring
+    every candidate pair wherever the penalty can act, over iterates that move the sheet across the
+    sphere's triangles; a slot left unmeasured returns a lower bound of its distance beyond d̂ (so the same
+    zero penalty, force and stiffness) and a zero Hessian."""
     sv, sf = icosphere(2, 0.3)
     col = ShellColliders(sv, sf)
     v, f = sheet(10, 0.5, z=0.31, centre=True)
@@ -501,6 +503,7 @@ def test_nearest_collider_triangle_pruning_matches_measuring_every_candidate():
     c = pot.coll
     ps = c["pair_slot"]
     assert len(ps) > 5 * len(c["vertices"])  # several candidates per slot: something to prune
+    skipped = measured = 0
     for step in range(6):
         x = guess + 0.01 * step * np.array([1.0, 0.5, 0.0]) + 2e-3 * rng.standard_normal(guess.shape)
         d, nrm, H = pot._collider_distances(x, with_hessian=True)
@@ -508,8 +511,19 @@ def test_nearest_collider_triangle_pruning_matches_measuring_every_candidate():
         full = point_triangle_distance(p, c["a"], c["b"], c["c"], True)
         order = np.lexsort((np.abs(full[0]), ps))
         best = order[np.concatenate([[True], ps[order][1:] != ps[order][:-1]])]
-        assert np.array_equal(d, full[0][best]) and np.array_equal(nrm, full[1][best])
-        assert np.array_equal(H, full[3][best])
+        idle = d > c["d_hat"]
+        exact = ~idle | (d == full[0][best])
+        assert np.array_equal(d[exact], full[0][best][exact]) and np.array_equal(nrm[exact], full[1][best][exact])
+        assert np.array_equal(H[exact], full[3][best][exact])
+        assert exact[full[0][best] <= c["d_hat"]].all()  # every slot that can act is measured
+        unmeasured = ~exact
+        assert np.all(full[0][best][unmeasured] >= d[unmeasured]) and np.all(H[unmeasured] == 0.0)
+        for ours, reference in zip(contact_penalty(c["d_hat"] - d, c["kappa"], c["width"]),
+                                   contact_penalty(c["d_hat"] - full[0][best], c["kappa"], c["width"])):
+            assert np.array_equal(ours, reference)
+        skipped += int(unmeasured.sum())
+        measured += int((~idle).sum())
+    assert skipped > 0 and measured > 0  # both kinds of slot were exercised
 
 
 def _contacts_measuring_every_pair(col, x_prev, x, thickness):
