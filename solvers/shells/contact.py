@@ -644,6 +644,8 @@ class ContactPotential:
         self.n_ground = len(g_ids)
         self.normal_force = np.zeros(len(self.vertices))
         self._cache = None
+        self._nearest_pair = None  # per collider slot: the pair of its nearest triangle at the last measurement
+        self._measured = None  # per collider slot: (d_m, p_m, n_m) of its last measurement
 
     def __len__(self):
         return len(self.vertices)
@@ -678,7 +680,7 @@ class ContactPotential:
         pos = x[c["vertices"]]  # (k, 3)
         d_out = np.empty(k)
         n_out = np.empty((k, 3))
-        measured = getattr(self, "_measured", None)  # (d_m, p_m, n_m) of each slot's last measurement
+        measured = self._measured
         if measured is None:
             need = np.arange(k)
         else:
@@ -689,10 +691,9 @@ class ContactPotential:
             need = np.flatnonzero(~idle)
         if len(need) == 0:
             return d_out, n_out, (np.zeros((k, 3, 3)) if with_hessian else None)
-        seed = getattr(self, "_nearest_pair", None)
-        if seed is None:
-            seed = c["first_pair"]
-        seed = seed[need]
+        if self._nearest_pair is None:
+            self._nearest_pair = c["first_pair"].copy()
+        seed = self._nearest_pair[need]
         if len(need) < k:
             wanted = np.zeros(k, bool)
             wanted[need] = True
@@ -707,14 +708,12 @@ class ContactPotential:
         slack = 1e-9 * (bound[ps[sel]] + c["radius"][sel])  # round-off of the bound
         keep = sel[lower <= bound[ps[sel]] + slack]
         pk = ps[keep]
-        out = point_triangle_distance(x[c["vertices"][pk]], c["a"][keep], c["b"][keep], c["c"][keep], with_hessian)
+        out = point_triangle_distance(pos[pk], c["a"][keep], c["b"][keep], c["c"][keep], with_hessian)
         d, nrm = out[0], out[1]
         # nearest kept candidate per slot by unsigned distance (kept pairs stay grouped by slot, in order)
         best = _first_minimum_per_group(np.abs(d), pk)
         assert len(best) == len(need)
-        nearest = c["first_pair"].copy() if getattr(self, "_nearest_pair", None) is None else self._nearest_pair
-        nearest[need] = keep[best]
-        self._nearest_pair = nearest
+        self._nearest_pair[need] = keep[best]
         d_out[need], n_out[need] = d[best], nrm[best]
         if measured is None:
             self._measured = (d_out.copy(), pos.copy(), n_out.copy())
