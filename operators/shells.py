@@ -693,16 +693,19 @@ class OBJECT_OT_ddg_shell_bake(BakeOperatorMixin, bpy.types.Operator):
         # names taken now: the objects may be renamed or deleted while a modal bake runs
         named = [(su.obj.name, su.sim) for su in setups]
         return BakeJob(label, frames, initial, _frames(setups, frames), _MultiWriter(parts),
-                       closing_reports=lambda: convergence_reports(named))
+                       closing_reports=lambda: convergence_reports(named, first_frame=frames[0]))
 
 
-def convergence_reports(named_sims) -> list[tuple[str, str]]:
+def convergence_reports(named_sims, first_frame=None) -> list[tuple[str, str]]:
     """A report per ``(object name, simulation)`` whose implicit steps fell short of Newton's solution.
 
     ``stats['linear_fallback_steps']``: substeps redone by the linearly implicit step because the Newton
     solve did not converge (complete steps, but first order and damped: a warning when more than a tenth of
     the substeps, else for information); ``stats['unconverged_steps']``: substeps kept at Newton's last
-    iterate (a warning: those frames are not the solution of the step)."""
+    iterate (a warning: those frames are not the solution of the step); ``stats['strain_limited_edges']``:
+    edges the strain limit pulled back (a warning above 1 % of the edges per substep on average, or above
+    5 % in the worst frame, ``stats['peak_frame_strain_limited_edges']``, named as a scene frame when
+    ``first_frame`` — the frame of the initial state — is given)."""
     out = []
     for name, sim in named_sims:
         stats = getattr(sim, "stats", None) or {}
@@ -745,11 +748,25 @@ def convergence_reports(named_sims) -> list[tuple[str, str]]:
             # substeps 0.27 % and 1.6 %; 40 × 40 at 2: 0.43 % and 1.9 %; the benchmark's flags 0.19–0.28 %
             n_edges = len(geometry.unique_edges(np.asarray(faces))[0])
             per_substep = limited / steps
+            frames_done = max(1, int(stats.get("frames", 1)))
+            peak = int(stats.get("peak_frame_strain_limited_edges", 0)) / max(1, steps // frames_done)  # per substep
             if per_substep > 0.01 * n_edges:
                 out.append(("WARNING", f"{name}: on average {per_substep:.3g} of its {n_edges} edges per substep came "
                                        f"out of the linear step stretched or shrunk beyond the strain limit "
                                        f"({sim.strain_limit:g}) and were pulled back: the substeps are long for "
                                        f"this mesh (fine cloth in contact) — try more substeps"))
+            elif peak > 0.05 * n_edges:
+                # measured (40 × 40 cotton sheet dropped on a sphere, Linearly Implicit, 2 substeps): its landing frame
+                # pulls back 565 of its 4,641 edges per substep (12 %; under 1 % on average over the bake); static
+                # friction then holds the stretch (99th-percentile strain 5–9 % for the next 10 frames) and its
+                # lowest point stays 0.13–0.17 m above that of 4 or 8 substeps (3 % in that frame at 4, and 0.8 %
+                # strain two frames later)
+                k = int(stats.get("peak_strain_limited_frame", -1))
+                where = f"frame {first_frame + 1 + k}" if first_frame is not None and k >= 0 else "one frame"
+                out.append(("WARNING", f"{name}: in {where} the strain limit ({sim.strain_limit:g}) pulled back "
+                                       f"{peak:.3g} of its {n_edges} edges per substep (a landing or a gust too fast "
+                                       f"for the substeps: where friction holds it, the cloth keeps that stretch) — "
+                                       f"try more substeps"))
     return out
 
 

@@ -375,7 +375,9 @@ class ShellSimulation:
                       "ground_contacts": 0, "self_collisions_resolved": 0, "plastic_hinges": 0,
                       "contacts_in_solve": 0, "contact_fallbacks": 0, "backward_euler_steps": 0,
                       "linear_iterations": 0, "linear_direct_fallbacks": 0, "fallback_skipped_steps": 0,
-                      "linear_fallback_steps": 0, "strain_limited_edges": 0}
+                      "linear_fallback_steps": 0, "strain_limited_edges": 0,
+                      # the frame whose substeps pulled back the most edges (its index from 0, -1 if none) and how many
+                      "peak_frame_strain_limited_edges": 0, "peak_strain_limited_frame": -1}
         rest_damping = None
         if self.bending is not None and self.bending_damping > 0:
             _, g, ids = self.bending.hinge_angle_gradients(rest)
@@ -636,10 +638,15 @@ class ShellSimulation:
         """Advance one frame (``substeps`` inner steps of ``frame_dt / substeps``); returns ``x`` ``(n, 3)``.
 
         Raises :class:`ShellSimulationError` (state kept at the last good step) if it blows up."""
+        limited_before = self.stats["strain_limited_edges"]
         for _ in range(self.substeps):
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 self._substep()
-        self.stats["frames"] += 1
+        st = self.stats
+        limited = st["strain_limited_edges"] - limited_before
+        if limited > st["peak_frame_strain_limited_edges"]:
+            st["peak_frame_strain_limited_edges"], st["peak_strain_limited_frame"] = limited, st["frames"]
+        st["frames"] += 1
         return self.x.copy()
 
     def iter_frames(self, n_frames: int):

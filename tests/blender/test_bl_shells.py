@@ -658,3 +658,12 @@ def test_convergence_reports_name_what_ran_and_what_to_try(addon_module):
     assert level == "WARNING" and text.startswith("Drape: on average 1 of its 5 edges per substep")
     assert "strain limit (0.1)" in text and text.endswith("try more substeps")
     assert reports([("Drape", limited(2))]) == []  # 2 in 46 substeps: under 1 % of the edges
+    # or more than 5 % in one frame (a landing), named as a scene frame: frame index 4 after the initial state
+    # at frame 1 is frame 6
+    landing = sim(integrator="LINEARLY_IMPLICIT", faces=two_triangles, strain_limit=0.1, strain_limited_edges=2,
+                  frames=23, peak_frame_strain_limited_edges=2, peak_strain_limited_frame=4)
+    (level, text), = reports([("Drape", landing)], first_frame=1)
+    assert level == "WARNING" and text.startswith("Drape: in frame 6 the strain limit (0.1) pulled back 1 of its 5 edges")
+    assert text.endswith("try more substeps")
+    (_, text), = reports([("Drape", landing)])
+    assert text.startswith("Drape: in one frame")

@@ -137,6 +137,27 @@ def test_linearly_implicit_drape_keeps_its_edges_within_the_limit():
     assert final[0.0] < 0.5 * peak[0.0] and final[0.1] < 0.9 * peak[0.1]
 
 
+def test_the_frame_whose_substeps_pulled_back_the_most_edges_is_recorded():
+    """stats['peak_frame_strain_limited_edges'] is the largest number of edges the strain limit pulled back
+    within one frame (all its substeps) and stats['peak_strain_limited_frame'] that frame's index from 0: a
+    20 × 20 cotton sheet landing on a sphere at 2 substeps peaks at its landing, above its average."""
+    sv, sf = icosphere(2, 0.3)
+    v, f = sheet(20, 0.9, z=0.45, centre=True)
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=ShellColliders(sv, sf, thickness=0.02),
+                          collision_thickness=0.005, friction=0.3, air_damping=0.1, frame_dt=1 / 24, substeps=2,
+                          integrator="LINEARLY_IMPLICIT", strain_limit=0.1)
+    assert sim.stats["peak_frame_strain_limited_edges"] == 0 and sim.stats["peak_strain_limited_frame"] == -1
+    per_frame = []
+    for _ in range(24):
+        before = sim.stats["strain_limited_edges"]
+        sim.step()
+        per_frame.append(sim.stats["strain_limited_edges"] - before)
+    assert max(per_frame) > 0
+    assert sim.stats["peak_frame_strain_limited_edges"] == max(per_frame)
+    assert sim.stats["peak_strain_limited_frame"] == int(np.argmax(per_frame))  # the first frame of that count
+    assert max(per_frame) > 3 * np.mean(per_frame)  # a landing, not a steady state
+
+
 def test_the_limit_is_checked():
     v, f = sheet(4, 1.0)
     for bad in (-0.1, 1.0, float("nan")):
