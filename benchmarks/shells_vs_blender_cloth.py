@@ -33,7 +33,11 @@ the add-on's fast cloth mode (one sparse Cholesky per substep; the operator's
 default, energy-conserving Newmark is timed with ``--integrator NEWMARK`` —
 on stiff cotton its Newton solve fails at almost every substep, which the
 linearly implicit step then redoes: 50 ms per frame on the 1,600-vertex flag
-against 18–24 ms, where the Newton retries cost 0.56 s) — then ``sim.step()`` per
+against 18–24 ms, where the Newton retries cost 0.56 s), with the operator's
+*Adaptive Substeps* (on by default: a substep whose linear step left more than 5 %
+of the edges beyond the strain limit is taken again as two halves, up to twice;
+``--no-adaptive-substeps`` turns it off, ``ours_stats.halved_substeps`` counts
+them; ``substeps`` is the base count) — then ``sim.step()`` per
 frame, wall time per frame (writing shape keys excluded; Blender's time
 excludes drawing too). The JSON's ``integrator`` says which one ran. ``converged_deviation``: max vertex distance at the last frame between
 this run and a run with 4× the substeps, over the sheet size (1 m); the
@@ -234,6 +238,9 @@ def main():
     ap.add_argument("--skip-blender", action="store_true", help="time only ours (for quick tuning)")
     ap.add_argument("--strain-limit", type=float, default=None,
                     help="our strain limit (default: the operator's, 0.1; 0 = off)")
+    ap.add_argument("--no-adaptive-substeps", action="store_true",
+                    help="ours without Adaptive Substeps (the operator's default halves a substep whose linear step "
+                         "left more than 5 %% of the edges beyond the strain limit)")
     ap.add_argument("--integrator", default="LINEARLY_IMPLICIT",
                     choices=("", "NEWMARK", "BACKWARD_EULER", "EXPLICIT", "LINEARLY_IMPLICIT"),
                     help="our integrator (default: Linearly Implicit, the fast cloth mode; '' = the operator's "
@@ -252,6 +259,8 @@ def main():
         objs["DDGShell"].ddg_shell.integrator = args.integrator
     if args.strain_limit is not None:
         objs["DDGShell"].ddg_shell.strain_limit = args.strain_limit
+    if args.no_adaptive_substeps:
+        objs["DDGShell"].ddg_shell.adaptive_substeps = False
     substeps = args.substeps or objs["DDGShell"].ddg_shell.substeps
     load_before = os.getloadavg()[0]
     blender_deviation = blender_fine_deviation = None
@@ -321,6 +330,7 @@ def main():
         result["blender_peak_p99_strain"] = round(float(blender_history[0].max()), 5)
         result["blender_peak_max_strain"] = round(float(blender_history[1].max()), 5)
     result["strain_limit"] = objs["DDGShell"].ddg_shell.strain_limit
+    result["adaptive_substeps"] = objs["DDGShell"].ddg_shell.adaptive_substeps
     if isinstance(stats, dict):
         result["ours_stats"] = {k: v for k, v in stats.items() if isinstance(v, (int, float, str))}
     print(json.dumps(result))

@@ -207,6 +207,13 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
                                             "no edge ends a substep stretched or shrunk by more than this fraction of its "
                                             "rest length (0.1 = 10 %; 0 = off). A linearised step stretches edges that turn "
                                             "fast (on a cotton drape at 2 substeps up to 80 %); the presets set 0.1, rubber 0")
+    adaptive_substeps: BoolProperty(
+        name="Adaptive Substeps", default=True,
+        description="Linearly Implicit with a strain limit: a substep whose linear step left more than 5 % of the "
+                    "edges beyond the limit (a landing or a gust too fast for it, whose stretch friction would then "
+                    "hold) is taken again as two of half the length, up to twice (4× finer). A 40 × 40 cotton sheet "
+                    "dropped on a sphere at 2 substeps: 0.6 J of elastic energy at its landing instead of 27 J, and it "
+                    "drapes down as with 4 substeps, for 7 % more time")
     substeps: IntProperty(name="Substeps", default=2, min=1, max=1000,
                           description="Time steps per frame (count); more for stiff materials, fast motion or thin colliders")
     output: EnumProperty(name="Output", items=writers.OUTPUT_ITEMS, default="AUTO", description="Where baked frames go")
@@ -587,7 +594,7 @@ def build_simulation(context, obj, frames=None, exclude=()):
             plastic_yield_angle=s.plastic_yield_angle if s.use_plasticity else None,
             plastic_rate=s.plastic_rate if s.use_plasticity else 0.0,
             integrator=s.integrator, jacobian=s.jacobian, frame_dt=1.0 / fps, substeps=s.substeps,
-            strain_limit=s.strain_limit)
+            strain_limit=s.strain_limit, substep_halvings=2 if s.adaptive_substeps else 0)
     except ValueError as exc:  # ShellInputError, MeshError: a sentence for the user
         raise BakeError(f"{obj.name}: {exc}") from None
     for w in getattr(sim, "warnings", ()) or ():
@@ -740,6 +747,10 @@ def convergence_reports(named_sims, first_frame=None) -> list[tuple[str, str]]:
                 hint = ", ".join(tries[:-1]) + ", or " + tries[-1]
             out.append(("WARNING", f"{name}: {bad} of {steps} substeps stopped before Newton converged "
                                    f"({title}); those frames may be inaccurate — try {hint}"))
+        halved = int(stats.get("halved_substeps", 0))
+        if halved:
+            out.append(("INFO", f"{name}: {halved} substeps were taken again as two of half the length (Adaptive "
+                                f"Substeps: a landing or a gust too fast for them)"))
         limited = int(stats.get("strain_limited_edges", 0))
         faces = getattr(sim, "faces", None)
         if limited and steps and faces is not None:
@@ -882,6 +893,10 @@ class DDG_PT_shell_physics(DDGPhysicsPanel, bpy.types.Panel):
             col.label(text="Sparse solver: SuperLU (no CHOLMOD here), bakes are slower", icon="INFO")
         col.prop(s, "substeps")
         col.prop(s, "strain_limit")
+        if s.integrator == "LINEARLY_IMPLICIT":
+            sub = col.column()
+            sub.active = s.strain_limit > 0
+            sub.prop(s, "adaptive_substeps")
         col.prop(s, "output")
         col.label(text=f"Frames {context.scene.frame_start}–{context.scene.frame_end} (scene range)")
         row = layout.row(align=True)

@@ -155,6 +155,7 @@ class LinearlyImplicitStepper:
         self._kinetic = np.zeros(0, np.int64)  # contact vertices sliding under kinetic friction (sorted)
         self._kinetic_impulse = np.zeros(0)  # their friction μλ (N·s) in the next substep's solve
         self._kinetic_direction = np.zeros((0, 3))  # and the unit direction of the slide it acts against
+        self._impulse_step = None  # the substep length (s) those impulses were taken over
         self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
         self.cholesky = None  # SparseCholesky of the preconditioner, analysed on :attr:`narrow`
         self.pattern_setups = 0  # 1, or more if a term coupled vertices outside the pattern (it widens)
@@ -183,6 +184,19 @@ class LinearlyImplicitStepper:
         moved = np.flatnonzero(np.any(y != x1, axis=1))
         v[moved] = (y[moved] - x0[moved]) / h
         return y, v
+
+    _LAGGED = ("_released", "_sticking", "_kinetic", "_kinetic_impulse", "_kinetic_direction", "_impulse_step")
+
+    def lagged_state(self) -> tuple:
+        """The contact state the next substep takes from this one (released, sticking and sliding vertices, the
+        sliding ones' impulses and directions, and the substep length those impulses are for): to retake a
+        substep (:meth:`.simulation.ShellSimulation._halving_substep`)."""
+        return tuple(getattr(self, k) for k in self._LAGGED)
+
+    def set_lagged_state(self, state: tuple) -> None:
+        """Put back a :meth:`lagged_state`."""
+        for k, value in zip(self._LAGGED, state):
+            setattr(self, k, value)
 
     def forget_contacts(self) -> None:
         """Drop the lagged contact state (released and sticking vertices) of the previous substep: for a
@@ -245,16 +259,23 @@ class LinearlyImplicitStepper:
         :meth:`preconditioner_blocks`). Again whenever plasticity changed a ``Q̄_θ̄`` (its
         ``rest_hessian_revision``)."""
         sim, pattern, h = self.sim, self.blocks, self.sim.dt
-        const_K = np.zeros((pattern.nb, 3, 3))
         plates = self._plate_terms()
-        for t in plates:
-            const_K += pattern.from_sparse(t.rest_hessian())
-        self._plate_revisions = [getattr(t, "rest_hessian_revision", 0) for t in plates]
-        self._constant_A = (h * h) * const_K
-        pattern.add_diagonal(self._constant_A, sim.masses * (1.0 + h * sim.air_damping))
-        self._constant_sigma = largest_singular_values(self._constant_A[self._dropped])
-        bi, bj = self._dropped_ends
-        self._constant_lumped = np.bincount(bi, self._constant_sigma, sim.n) + np.bincount(bj, self._constant_sigma, sim.n)
+        revisions = [getattr(t, "rest_hessian_revision", 0) for t in plates]
+        cache = getattr(self, "_constant_cache", None)
+        if cache is None or cache[0] != (pattern, revisions):
+            cache = self._constant_cache = ((pattern, revisions), {})  # per substep length (halved substeps)
+        if h not in cache[1]:
+            const_K = np.zeros((pattern.nb, 3, 3))
+            for t in plates:
+                const_K += pattern.from_sparse(t.rest_hessian())
+            constant_A = (h * h) * const_K
+            pattern.add_diagonal(constant_A, sim.masses * (1.0 + h * sim.air_damping))
+            sigma = largest_singular_values(constant_A[self._dropped])
+            bi, bj = self._dropped_ends
+            cache[1][h] = (constant_A, sigma, np.bincount(bi, sigma, sim.n) + np.bincount(bj, sigma, sim.n))
+        self._plate_revisions = revisions
+        self._constant_h = h
+        self._constant_A, self._constant_sigma, self._constant_lumped = cache[1][h]
 
     def _system_blocks(self, x0, absolute=None) -> np.ndarray:
         """``M (1 + h c_air) + h² K`` with ``K`` of :func:`psd_stiffness` at ``x0``, as blocks ``(nb, 3, 3)`` of
@@ -262,8 +283,9 @@ class LinearlyImplicitStepper:
         value of their transverse stiffness instead of none."""
         P = self.blocks
         h2 = self.sim.dt ** 2
-        if [getattr(t, "rest_hessian_revision", 0) for t in self._plate_terms()] != self._plate_revisions:
-            self._constant_parts()  # plastic flow moved a cubic shell's rest angles: its Q̄_θ̄ is new
+        if ([getattr(t, "rest_hessian_revision", 0) for t in self._plate_terms()] != self._plate_revisions
+                or self._constant_h != self.sim.dt):
+            self._constant_parts()  # plastic flow moved a cubic shell's rest angles (its Q̄_θ̄ is new), or a halved substep
         A = self._constant_A.copy()
         constant = True  # whether the dropped blocks hold the constant part alone
         for t in getattr(self.sim.energy, "terms", [self.sim.energy]):
@@ -497,7 +519,9 @@ class LinearlyImplicitStepper:
             if len(self._kinetic):
                 where = np.minimum(np.searchsorted(self._kinetic, ids), len(self._kinetic) - 1)
                 kinetic = (self._kinetic[where] == ids) & ~stick
-                slip_impulse[kinetic] = self._kinetic_impulse[where[kinetic]]
+                # an impulse over a substep of another length (a halved one, or back from it): the same force
+                scale = 1.0 if self._impulse_step in (None, h) else h / self._impulse_step
+                slip_impulse[kinetic] = scale * self._kinetic_impulse[where[kinetic]]
                 slip_direction[kinetic] = self._kinetic_direction[where[kinetic]]
             else:
                 kinetic = np.zeros(len(ids), bool)
@@ -575,6 +599,7 @@ class LinearlyImplicitStepper:
             order = np.argsort(ids[going])
             self._kinetic = ids[going][order]
             self._kinetic_impulse = budget[going][order]
+            self._impulse_step = h
             self._kinetic_direction = direction[order]
             self._sticking = ids[still | stops]
         x1 = x0 + h * v1

@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import geometry as geo
 from ..sparse_cholesky import NotPositiveDefiniteError
 from .contact import (SelfCollision, ShellColliders, apply_contact_response, build_contact_potential,
                       ground_contacts)
@@ -199,6 +200,11 @@ class ShellSimulation:
     strain_limit : linearly implicit steps (that integrator and the fallback): no edge ends a step stretched or
         shrunk by more than this fraction of its rest length (:mod:`.strain_limit`; 0 = off, the default here;
         the bake's cloth presets 0.1).
+    substep_halvings : Linearly Implicit with a ``strain_limit``: a substep whose linear step left more than
+        ``halving_fraction`` (5 %) of the edges beyond the limit — a landing or a gust faster than the substep
+        resolves, whose stretch friction then holds — is taken again as two of half the length, each again up
+        to this many times (0 = never, the default here; the bake's *Adaptive Substeps* 2). Counted in
+        ``stats['halved_substeps']``; a substep that is not halved is the same as without.
     linear_tolerance, linear_max_iterations : Linearly Implicit's linear solve (conjugate gradients on the
         edge-pattern factor, :meth:`.linear_implicit.LinearlyImplicitStepper._solve`) stops when its error
         estimate is ``≤ linear_tolerance`` of ``Δv`` (relative), or after ``linear_max_iterations`` and then
@@ -223,7 +229,7 @@ class ShellSimulation:
                  frame_dt=1.0 / 24.0, substeps=1, newton_tol=1e-8, max_newton=20, energy=None,
                  stall_ratio=0.9, implicit_contact=True, contact_stiffness=1.0e4, friction_velocity=4.0e-3,
                  contact_max_newton=60, linear_tolerance=1e-3, linear_max_iterations=20,
-                 step_fallback="LINEARLY_IMPLICIT", strain_limit=0.0):
+                 step_fallback="LINEARLY_IMPLICIT", strain_limit=0.0, substep_halvings=0):
         # --- mesh ---------------------------------------------------------------------------
         try:
             rest = np.array(rest_vertices, float)
@@ -297,6 +303,8 @@ class ShellSimulation:
         self.strain_limit = _number(strain_limit, "strain_limit", 0.0)
         if self.strain_limit >= 1.0:
             raise ShellInputError("strain_limit is a fraction of the rest length below 1 (0.1 = 10 %; 0 = off)")
+        self.substep_halvings = int(_number(substep_halvings, "substep_halvings", 0.0))
+        self.halving_fraction = 0.05
         self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
         # after a step had to be redone by the fallback, the next steps go to the fallback directly: 1, then
         # 2, 4, … up to this many after each further failure in a row (stiff cloth in motion fails the
@@ -377,7 +385,7 @@ class ShellSimulation:
                       "linear_iterations": 0, "linear_direct_fallbacks": 0, "fallback_skipped_steps": 0,
                       "linear_fallback_steps": 0, "strain_limited_edges": 0,
                       # the frame whose substeps pulled back the most edges (its index from 0, -1 if none) and how many
-                      "peak_frame_strain_limited_edges": 0, "peak_strain_limited_frame": -1}
+                      "peak_frame_strain_limited_edges": 0, "peak_strain_limited_frame": -1, "halved_substeps": 0}
         rest_damping = None
         if self.bending is not None and self.bending_damping > 0:
             _, g, ids = self.bending.hinge_angle_gradients(rest)
@@ -509,6 +517,56 @@ class ShellSimulation:
         return self.damped_solver.solve(x_hat, v_hat, guess, v_pinned, external, contact=contact), x_hat, contact
 
     def _substep(self):
+        """One substep of ``dt`` — with Linearly Implicit, a strain limit and ``substep_halvings``, halved where
+        its linear step left too many edges beyond the limit (:meth:`_halving_substep`)."""
+        if self.linear_stepper is not None and self.strain_limit and self.substep_halvings:
+            self._halving_substep(self.dt, self.substep_halvings)
+        else:
+            self._single_substep()
+
+    def _halving_substep(self, h: float, halvings: int) -> None:
+        """A substep of length ``h`` from the current state; taken again as two of ``h / 2`` (each again up to
+        ``halvings − 1`` times) when its strain limit pulled back more than ``halving_fraction`` of the edges.
+        Everything the discarded try changed is put back first: the state, the counters, the linear step's
+        lagged contacts, the colliders' placement and plastic rest angles."""
+        frame_dt = self.dt
+        saved = self._saved_state() if halvings else None
+        before = self.stats["strain_limited_edges"]
+        self.dt = h
+        try:
+            self._single_substep()
+        finally:
+            self.dt = frame_dt
+        if saved is None or self.stats["strain_limited_edges"] - before <= self.halving_fraction * self._edge_count():
+            return
+        self._restore_state(saved)
+        self.stats["halved_substeps"] += 1
+        for _ in range(2):
+            self._halving_substep(0.5 * h, halvings - 1)
+
+    def _edge_count(self) -> int:
+        if getattr(self, "_n_edges", None) is None:
+            self._n_edges = len(geo.unique_edges(self.faces)[0])
+        return self._n_edges
+
+    def _saved_state(self):
+        st = self.linear_stepper
+        return (self.x.copy(), self.v.copy(), self.a.copy(), self.time, dict(self.stats), st.lagged_state(),
+                None if self.colliders is None else dict(self.colliders.__dict__),
+                None if self.plastic_yield_angle is None else self.rest_angles)
+
+    def _restore_state(self, saved) -> None:
+        x, v, a, time, stats, lagged, colliders, rest_angles = saved
+        self.x, self.v, self.a, self.time = x, v, a, time
+        self.stats.clear()
+        self.stats.update(stats)
+        self.linear_stepper.set_lagged_state(lagged)
+        if colliders is not None:
+            self.colliders.__dict__.update(colliders)
+        if rest_angles is not None and not np.array_equal(rest_angles, self.rest_angles):
+            self.set_rest_angles(rest_angles)
+
+    def _single_substep(self):
         h = self.dt
         t1 = self.time + h
         x0, v0, a0 = self.x, self.v, self.a

@@ -163,3 +163,75 @@ def test_the_limit_is_checked():
     for bad in (-0.1, 1.0, float("nan")):
         with pytest.raises(ShellInputError):
             ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], integrator="LINEARLY_IMPLICIT", strain_limit=bad)
+
+
+def _landing(substeps, halvings=0, **kw):
+    """A 20 × 20 cotton sheet dropped on a rising sphere (animated collider), pinned at one corner that a track
+    moves, with plasticity: every piece of state a retaken substep has to put back."""
+    sv, sf = icosphere(2, 0.3)
+    v, f = sheet(20, 0.9, z=0.45, centre=True)
+    times = np.array([0.0, 2.0])
+    track = np.stack([sv, sv + [0.0, 0.0, 0.1]])
+    pinned = np.zeros(len(v), bool)
+    pinned[0] = True
+    pin_track = (times, np.stack([v[pinned], v[pinned] + [0.0, 0.0, 0.2]]))
+    return ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=ShellColliders(sv, sf, thickness=0.02),
+                           collider_track=(times, track), pinned=pinned, pin_track=pin_track,
+                           collision_thickness=0.005, friction=0.3, air_damping=0.1, frame_dt=1 / 24,
+                           substeps=substeps, integrator="LINEARLY_IMPLICIT", strain_limit=0.1,
+                           plastic_yield_angle=0.3, plastic_rate=5.0, substep_halvings=halvings, **kw), f
+
+
+def test_a_halved_substep_is_two_substeps_of_half_the_length():
+    """Every substep retaken as two halves (halving forced) gives, bit for bit, the run with twice the substeps:
+    the discarded try leaves nothing behind — state, counters, the linear step's lagged contacts and friction
+    impulses (rescaled to the new length), the animated collider, plastic rest angles."""
+    forced, f = _landing(2, halvings=1)
+    forced.halving_fraction = -1.0  # halve every substep
+    fine, _ = _landing(4)
+    for _ in range(16):
+        forced.step()
+        fine.step()
+        assert np.array_equal(forced.x, fine.x) and np.array_equal(forced.v, fine.v)
+    assert np.array_equal(forced.rest_angles, fine.rest_angles)
+    assert forced.stats["halved_substeps"] == 32
+    assert forced.stats["steps"] == fine.stats["steps"] == 64
+    assert forced.stats["strain_limited_edges"] == fine.stats["strain_limited_edges"]
+    assert forced.stats["contacts_in_solve"] == fine.stats["contacts_in_solve"] > 0
+
+
+def test_adaptive_halving_takes_the_landing_again_and_leaves_calm_substeps_alone():
+    """A 40 × 40 cotton sheet landing on a sphere at 2 substeps: its linear steps leave edges beyond the limit
+    that friction then holds; halving the substeps that left more than 5 % of the edges (3 of them) keeps far
+    less elastic energy in the sheet (measured over the first half second: the peak 4.1 against 27 J; its
+    lowest point 5 cm further down at 0.5 s). The substeps it does not halve are those of the plain run (a
+    calm hanging flag: the same bit for bit)."""
+    sv, sf = icosphere(4, 0.35)
+    v, f = sheet(40, 1.0, z=0.6, centre=True)
+    peaks = {}
+    for halvings in (0, 2):
+        sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=ShellColliders(sv, sf),
+                              collision_thickness=0.005, friction=0.3, air_damping=0.1, frame_dt=1 / 24, substeps=2,
+                              integrator="LINEARLY_IMPLICIT", strain_limit=0.1, substep_halvings=halvings)
+        peak = 0.0
+        for _ in range(12):
+            sim.step()
+            peak = max(peak, float(sim.energy.energy(sim.x)))
+        peaks[halvings] = (peak, sim.stats["halved_substeps"], sim.x[:, 2].min())
+    assert peaks[0][1] == 0 and peaks[2][1] > 0
+    assert peaks[2][0] < 0.3 * peaks[0][0] and peaks[2][2] < peaks[0][2] - 0.02
+    runs = []
+    for halvings in (0, 2):
+        sim, x0, f = _cotton_flag(12, 0.1)
+        sim.substep_halvings = halvings
+        sim.wind = ()
+        for _ in range(12):
+            sim.step()
+        runs.append((sim.x.copy(), sim.stats["halved_substeps"]))
+    assert runs[1][1] == 0 and np.array_equal(runs[0][0], runs[1][0])
+
+
+def test_substep_halvings_is_checked():
+    v, f = sheet(4, 1.0)
+    with pytest.raises(ShellInputError, match="substep_halvings"):
+        ShellSimulation(v, f, integrator="LINEARLY_IMPLICIT", strain_limit=0.1, substep_halvings=-1)
