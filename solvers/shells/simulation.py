@@ -304,7 +304,8 @@ class ShellSimulation:
         if self.strain_limit >= 1.0:
             raise ShellInputError("strain_limit is a fraction of the rest length below 1 (0.1 = 10 %; 0 = off)")
         self.substep_halvings = int(_number(substep_halvings, "substep_halvings", 0.0))
-        self.halving_fraction = 0.05
+        self.halving_fraction = 0.05  # of the edges, pulled back by the strain limit in one substep
+        self._n_edges = None  # the mesh's edge count (on first use)
         self.retry_tol = 1e-5  # × L: a Newmark step left further from its solution is redone
         # after a step had to be redone by the fallback, the next steps go to the fallback directly: 1, then
         # 2, 4, … up to this many after each further failure in a row (stiff cloth in motion fails the
@@ -529,14 +530,14 @@ class ShellSimulation:
         ``halvings − 1`` times) when its strain limit pulled back more than ``halving_fraction`` of the edges.
         Everything the discarded try changed is put back first: the state, the counters, the linear step's
         lagged contacts, the colliders' placement and plastic rest angles."""
-        frame_dt = self.dt
+        configured = self.dt
         saved = self._saved_state() if halvings else None
         before = self.stats["strain_limited_edges"]
-        self.dt = h
+        self.dt = h  # what the substep and the linear stepper take as its length
         try:
             self._single_substep()
         finally:
-            self.dt = frame_dt
+            self.dt = configured
         if saved is None or self.stats["strain_limited_edges"] - before <= self.halving_fraction * self._edge_count():
             return
         self._restore_state(saved)
@@ -545,7 +546,7 @@ class ShellSimulation:
             self._halving_substep(0.5 * h, halvings - 1)
 
     def _edge_count(self) -> int:
-        if getattr(self, "_n_edges", None) is None:
+        if self._n_edges is None:
             self._n_edges = len(geo.unique_edges(self.faces)[0])
         return self._n_edges
 

@@ -198,6 +198,15 @@ def test_a_halved_substep_is_two_substeps_of_half_the_length():
     assert forced.stats["steps"] == fine.stats["steps"] == 64
     assert forced.stats["strain_limited_edges"] == fine.stats["strain_limited_edges"]
     assert forced.stats["contacts_in_solve"] == fine.stats["contacts_in_solve"] > 0
+    # and a pinned flag in a gusty wind (the gusts depend on time alone)
+    forced, x0, f = _cotton_flag(10, 0.1)
+    forced.substep_halvings, forced.halving_fraction = 1, -1.0
+    fine, _, _ = _cotton_flag(10, 0.1)
+    fine.substeps, fine.dt = 4, fine.dt / 2
+    for _ in range(8):
+        forced.step()
+        fine.step()
+    assert np.array_equal(forced.x, fine.x) and forced.stats["halved_substeps"] == 16
 
 
 def test_adaptive_halving_takes_the_landing_again_and_leaves_calm_substeps_alone():
