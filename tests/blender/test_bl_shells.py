@@ -117,6 +117,12 @@ def test_registration_and_defaults(scene, addon_module):
     shells_op = addon_module("operators.shells")
     sim = shells_op.build_simulation(bpy.context, obj, shells_op.scene_frames(bpy.context.scene)).sim
     assert sim.strain_limit == pytest.approx(0.05)
+    # Adaptive Substeps: on by default, two halvings at most; off: none
+    assert obj.ddg_shell.bl_rna.properties["adaptive_substeps"].default is True
+    assert sim.substep_halvings == 2
+    s.adaptive_substeps = False
+    sim = shells_op.build_simulation(bpy.context, obj, shells_op.scene_frames(bpy.context.scene)).sim
+    assert sim.substep_halvings == 0
 
 
 def test_free_fall_is_exact_with_keys_by_absolute_frame(scene):
@@ -667,3 +673,6 @@ def test_convergence_reports_name_what_ran_and_what_to_try(addon_module):
     assert text.endswith("try more substeps")
     (_, text), = reports([("Drape", landing)])
     assert text.startswith("Drape: in one frame")
+    # substeps Adaptive Substeps took again as two halves: for information
+    (level, text), = reports([("Drape", sim(integrator="LINEARLY_IMPLICIT", halved_substeps=3))])
+    assert level == "INFO" and text.startswith("Drape: 3 substeps were taken again as two of half the length")
