@@ -156,6 +156,7 @@ class LinearlyImplicitStepper:
         self._kinetic_impulse = np.zeros(0)  # their friction μλ (N·s) in the next substep's solve
         self._kinetic_direction = np.zeros((0, 3))  # and the unit direction of the slide it acts against
         self._impulse_step = None  # the substep length (s) those impulses were taken over
+        self._constant_cache = None  # ((pattern, plate revisions), {substep length: constant blocks})
         self.blocks = None  # VertexBlockPattern of every system (set up on the first substep)
         self.cholesky = None  # SparseCholesky of the preconditioner, analysed on :attr:`narrow`
         self.pattern_setups = 0  # 1, or more if a term coupled vertices outside the pattern (it widens)
@@ -261,7 +262,7 @@ class LinearlyImplicitStepper:
         sim, pattern, h = self.sim, self.blocks, self.sim.dt
         plates = self._plate_terms()
         revisions = [getattr(t, "rest_hessian_revision", 0) for t in plates]
-        cache = getattr(self, "_constant_cache", None)
+        cache = self._constant_cache
         if cache is None or cache[0] != (pattern, revisions):
             cache = self._constant_cache = ((pattern, revisions), {})  # per substep length (halved substeps)
         if h not in cache[1]:
