@@ -167,20 +167,25 @@ def edge_strains(obj, positions):
     return np.abs(np.linalg.norm(x[ed[:, 1]] - x[ed[:, 0]], axis=1) / np.linalg.norm(rest[ed[:, 1]] - rest[ed[:, 0]], axis=1) - 1.0)
 
 
-def time_blender(scene, obj, frames):
-    scene.frame_set(1)
-    dg = bpy.context.evaluated_depsgraph_get()
-    t0 = time.perf_counter()
-    for f in range(2, frames + 1):
-        scene.frame_set(f)
-    elapsed = time.perf_counter() - t0
-    ev = obj.evaluated_get(dg)
+def evaluated_positions(obj) -> np.ndarray:
+    """``(n, 3)`` float32 vertex positions of ``obj`` as the depsgraph evaluates it now (its cloth's frame)."""
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
     me = ev.to_mesh()
     co = np.empty(3 * len(me.vertices), np.float32)
     me.vertices.foreach_get("co", co)
     ev.to_mesh_clear()
+    return co.reshape(-1, 3)
+
+
+def time_blender(scene, obj, frames):
     scene.frame_set(1)
-    return 1000.0 * elapsed / (frames - 1), co.reshape(-1, 3)
+    t0 = time.perf_counter()
+    for f in range(2, frames + 1):
+        scene.frame_set(f)
+    elapsed = time.perf_counter() - t0
+    co = evaluated_positions(obj)
+    scene.frame_set(1)
+    return 1000.0 * elapsed / (frames - 1), co
 
 
 def blender_strain_history(scene, obj, frames):
@@ -190,12 +195,7 @@ def blender_strain_history(scene, obj, frames):
     p99, peak = [], []
     for f in range(2, frames + 1):
         scene.frame_set(f)
-        ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-        me = ev.to_mesh()
-        co = np.empty(3 * len(me.vertices), np.float32)
-        me.vertices.foreach_get("co", co)
-        ev.to_mesh_clear()
-        strain = edge_strains(obj, co.reshape(-1, 3))
+        strain = edge_strains(obj, evaluated_positions(obj))
         p99.append(float(np.percentile(strain, 99)))
         peak.append(float(strain.max()))
     scene.frame_set(1)

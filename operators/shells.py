@@ -212,8 +212,8 @@ class DDG_PG_shell(bpy.types.PropertyGroup):
         description="Linearly Implicit with a strain limit: a substep whose linear step left more than 5 % of the "
                     "edges beyond the limit (a landing or a gust too fast for it, whose stretch friction would then "
                     "hold) is taken again as two of half the length, up to twice (4× finer). A 40 × 40 cotton sheet "
-                    "dropped on a sphere at 2 substeps: 0.6 J of elastic energy at its landing instead of 27 J, and it "
-                    "drapes down as with 4 substeps, for 7 % more time")
+                    "dropped on a sphere at 2 substeps: at most 4.1 J of elastic energy over its first half second instead "
+                    "of 27 J, and it drapes further down, towards where 4 substeps put it, for 7 % more time")
     substeps: IntProperty(name="Substeps", default=2, min=1, max=1000,
                           description="Time steps per frame (count); more for stiff materials, fast motion or thin colliders")
     output: EnumProperty(name="Output", items=writers.OUTPUT_ITEMS, default="AUTO", description="Where baked frames go")
