@@ -17,9 +17,9 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
    dissipation, so the stiff membrane modes a contact excites — ω h ≈ 40 for cotton at 48 steps/s — ring
    on and, through the spring nonlinearity, gain energy: measured 0.8 J → 300 J on a cotton drape; backward
    Euler damps them like the inelastic contact it models), and the first step when the initial state is far
-   from equilibrium (the elastic part of ``a_0`` would move a vertex by more than a tenth of the mean edge
-   in the predictor, e.g. a flat start with a curved rest shape: Newmark's predictor is then folded over
-   and Newton does not converge). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
+   from equilibrium (the elastic part of ``a_0``, ``−M⁻¹∇E(x_0)`` — gravity and wind do not count —, would
+   move a vertex by more than a tenth of the mean edge in the predictor, e.g. a flat start with a curved
+   rest shape: Newmark's predictor is then folded over and Newton does not converge). Backward Euler leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps
    that follow. **Fallback.** A step without contact whose Newton solve stops unconverged with a residual
    displacement ``max|G_i|/m_i`` above ``1e-5 L`` (stiff cotton in motion, whose nearly inextensible
    membrane buckles into wrinkles the inexact Newton iteration creeps towards: on the benchmark's 40 × 40
@@ -456,12 +456,19 @@ class ShellSimulation:
         G = self.masses[:, None] * (res.x - x_hat) - self.c_x * self.dt ** 2 * f
         return float(np.abs(G[self.free] / self.masses[self.free, None]).max(initial=0.0))
 
-    def _stiff_start(self, a0, h) -> bool:
-        """Whether the elastic part of the initial acceleration would move a vertex by more than a tenth of
-        the mean edge in Newmark's first predictor (a start far from equilibrium, e.g. flat with a curved rest
-        shape: the stiff membrane's transient is then damped by a backward Euler first step)."""
-        elastic = (a0 - self.gravity) * self.free[:, None]
-        return self.integrator == "NEWMARK" and self.c_x * h * h * float(np.abs(elastic).max(initial=0.0)) > 0.1 * self.mean_edge
+    def _stiff_start(self, x0, h) -> bool:
+        """Whether the elastic part of the initial acceleration, ``−M⁻¹∇E(x₀)``, would move a vertex by more
+        than a tenth of the mean edge in Newmark's first predictor (a start far from equilibrium, e.g. flat
+        with a curved rest shape: the stiff membrane's transient is then damped by a backward Euler first
+        step). External forces do not count: a sheet at rest in its rest shape that a strong wind meets is
+        in equilibrium elastically, and its first step is an ordinary Newmark step (it was taken for a stiff
+        start, whose backward Euler solve — up to ``contact_max_newton`` iterations — then failed on the
+        benchmark's 40 × 40 cotton flag: 0.5 s of a 2.3 s bake)."""
+        if self.integrator != "NEWMARK":
+            return False
+        elastic = -np.asarray(self.energy.gradient(x0), float).reshape(-1, 3) / self.masses[:, None]
+        elastic = elastic * self.free[:, None]
+        return self.c_x * h * h * float(np.abs(elastic).max(initial=0.0)) > 0.1 * self.mean_edge
 
     def _contact_potential(self, x0, guess):
         return build_contact_potential(
@@ -598,7 +605,7 @@ class ShellSimulation:
             contact = None
             if self.implicit_contact and (self.ground_height is not None or colliders is not None):
                 contact = self._contact_potential(x0, guess)
-            damped = contact is not None or (self.stats["steps"] == 0 and self._stiff_start(a0, h))
+            damped = contact is not None or (self.stats["steps"] == 0 and self._stiff_start(x0, h))
             linear = self.step_fallback == "LINEARLY_IMPLICIT"
             # the steps a failed Newton solve hands to the fallback: with the linear one every step without
             # contact (module docstring, step 3), with backward Euler the Newmark steps

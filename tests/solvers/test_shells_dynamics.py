@@ -518,6 +518,39 @@ def test_failed_newmark_steps_back_off_to_the_fallback(fallback, monkeypatch):
         assert np.array_equal(run.x[run.pinned_index], x0[run.pinned_index])
 
 
+def test_only_the_elastic_part_of_the_initial_acceleration_makes_a_stiff_start():
+    """Newmark's first step is a backward Euler step when the initial state is far from elastic equilibrium
+    (a flat start of a curved rest shape), not when an external force is strong: a cotton flag at rest in
+    its rest shape that a gusty wind meets — a wind that would move its vertices twice the threshold in the
+    first predictor — takes an ordinary Newmark step (it took a backward Euler solve of up to 60 Newton
+    iterations, which failed there and was redone by the linear step anyway)."""
+    from solvers.shells import MATERIAL_PRESETS
+    from solvers.shells.forces import lumped_masses
+
+    v, f = sheet(12, 1.0)
+    x0 = np.c_[v[:, 0], np.zeros(len(v)), 1.0 - v[:, 1]]
+    wind = [WindField(strength=60.0, direction=np.array([np.cos(0.5), np.sin(0.5), 0.0]), noise=0.5, seed=1)]
+    cotton = MATERIAL_PRESETS["COTTON"]
+    sim = ShellSimulation(x0, f, material=cotton, pinned=x0[:, 0] == 0.0, wind=wind, frame_dt=1 / 24,
+                          substeps=2, air_damping=0.1)
+    h = sim.dt
+    free = ~sim.pinned
+    wind_push = 0.25 * h * h * np.abs(sim.a[free] - sim.gravity).max()
+    assert wind_push > 2 * 0.1 * sim.mean_edge  # what the rule took for a stiff start
+    sim.step()
+    assert sim.stats["backward_euler_steps"] == 0
+    # a flat start of a rest shape rolled into a quarter cylinder (radius 2/π m): a stiff start
+    angle = v[:, 0] * (np.pi / 2)
+    radius = 2 / np.pi
+    rest = np.c_[radius * np.sin(angle), v[:, 1], radius * (1 - np.cos(angle))]
+    curved = ShellSimulation(rest, f, initial_vertices=v, material=cotton, frame_dt=1 / 24, substeps=2,
+                             air_damping=0.1)
+    elastic = -curved.energy.gradient(v).reshape(-1, 3) / lumped_masses(rest, f, cotton.area_density)[:, None]
+    assert 0.25 * curved.dt ** 2 * np.abs(elastic).max() > 0.1 * curved.mean_edge
+    curved.step()
+    assert curved.stats["backward_euler_steps"] == 1
+
+
 def test_the_linear_fallback_is_the_linearly_implicit_step_and_much_cheaper(monkeypatch):
     """A redone Newmark step is exactly the step of the Linearly Implicit integrator from the same state (the
     same stepper, a fresh contact state). On the cotton flag in wind the linear fallback leaves fewer steps
