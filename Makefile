@@ -12,10 +12,11 @@ export DDG_CACHE
 
 VENV := .venv
 VENV313 := .venv313
+VENV50 := .venv50
 PY := $(VENV)/bin/python
 PY313 := $(VENV313)/bin/python
 
-.PHONY: all venv venv313 wheels build test test-solvers test-blender test-blender-5 demo clean
+.PHONY: all venv venv313 venv50 wheels build test test-solvers test-blender test-blender-5 demo clean
 
 all: test
 
@@ -27,6 +28,11 @@ venv313: $(VENV313)/.ddg-stamp
 $(VENV313)/.ddg-stamp: requirements/dev-py313.txt tools/bootstrap_venv.sh
 	@if [ -z "$(PYTHON313)" ]; then echo "make: Python 3.13 not found (pyenv install 3.13, or PYTHON313=...)"; exit 1; fi
 	tools/bootstrap_venv.sh "$(PYTHON313)" $(VENV313) requirements/dev-py313.txt
+
+# Blender 5.0.1 as a module, for benchmarks only (.venv50/bin/python benchmarks/NAME.py)
+venv50: $(VENV50)/.ddg-stamp
+$(VENV50)/.ddg-stamp: requirements/bench-py311-bpy50.txt tools/bootstrap_venv.sh
+	tools/bootstrap_venv.sh "$(PYTHON311)" $(VENV50) requirements/bench-py311-bpy50.txt
 
 wheels: venv
 	$(PY) tools/fetch_wheels.py
