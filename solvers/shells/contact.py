@@ -189,6 +189,51 @@ def subdivide_large_triangles(vertices, faces, max_edge: float, max_levels: int 
     return W, f, parent
 
 
+def beside_open_edge(weights: np.ndarray, open_edges: np.ndarray | None) -> np.ndarray:
+    """``(K,)`` bool: whether the closest point of weights ``(K, 3)`` (:func:`closest_points_barycentric`) lies
+    on an open edge of its triangle — on such an edge (side ``k`` from corner ``k`` to ``k + 1``, flagged in
+    ``open_edges`` ``(K, 3)``) or at a corner of one — so that the point is *beside* the surface, where the
+    side of the triangle's plane means nothing (below an open plane's level beyond its edge is not inside)."""
+    if open_edges is None:
+        return np.zeros(len(weights), bool)
+    nonzero = weights > 0
+    count = nonzero.sum(axis=1)
+    rows = np.arange(len(weights))
+    zero_corner = np.argmin(nonzero, axis=1)  # on an edge: the corner it is opposite
+    on_edge = (count == 2) & open_edges[rows, (zero_corner + 1) % 3]
+    corner = np.argmax(nonzero, axis=1)  # at a corner: the sides from and to it
+    at_corner = (count == 1) & (open_edges[rows, corner] | open_edges[rows, (corner + 2) % 3])
+    return on_edge | at_corner
+
+
+def open_triangle_edges(vertices, faces, subdivision, sub_faces, parent, weld=1e-9) -> np.ndarray:
+    """``(T', 3)`` bool: side ``k`` (corner ``k`` to ``k + 1``) of each triangle of ``sub_faces`` lies on an open
+    edge of the mesh ``(vertices, faces)`` — an edge of one face only, vertices welded within ``weld`` of
+    the bounding box (a mesh split at its UV seams is still closed) — which ``subdivision`` (the map of
+    :func:`subdivide_large_triangles`, its T-junctions included) and ``parent`` relate it to."""
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    scale = max(float(np.ptp(v, axis=0).max()), 1e-300) * weld
+    _, welded = np.unique(np.round(v / scale), axis=0, return_inverse=True)
+    welded = welded.ravel()
+    wf = welded[f]
+    sides = np.sort(np.stack([wf[:, [0, 1]], wf[:, [1, 2]], wf[:, [2, 0]]], axis=1), axis=2)  # (T, 3, 2)
+    keys = sides[..., 0] * (len(v) + 1) + sides[..., 1]
+    _, inverse, counts = np.unique(keys.ravel(), return_inverse=True, return_counts=True)
+    open_parent = (counts[inverse] == 1).reshape(-1, 3) & (sides[..., 0] != sides[..., 1])
+    # a side of a piece lies on its parent's side opposite corner m when both its ends weigh 0 on corner m
+    corners = f[parent]  # (T', 3) the parent's input vertices
+    W = sp.csr_matrix(subdivision)
+    weights = np.asarray(W[np.repeat(sub_faces, 3, axis=1).ravel(), np.tile(corners, (1, 3)).ravel()]).reshape(-1, 3, 3)
+    zero = weights == 0.0  # [piece corner i, parent corner m]
+    out = np.zeros(sub_faces.shape, bool)
+    for k in range(3):
+        both = zero[:, k, :] & zero[:, (k + 1) % 3, :]  # (T', 3): the parent corners both ends avoid
+        for m in range(3):
+            out[:, k] |= both[:, m] & open_parent[parent, (m + 1) % 3]
+    return out
+
+
 def _first_minimum_per_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
     """Per run of equal ``groups`` (sorted, ``(K,)``) the index of its smallest ``values`` entry, the first one
     among equals — what a stable sort by ``(group, value)`` puts first, without the sort."""
@@ -246,8 +291,8 @@ class ShellColliders:
 
     A sheet vertex is in contact with a triangle when it is nearer than the clearance (sheet + collider
     thickness) on the side it came from (the side of the triangle's plane at the step's start), so a
-    vertex that crosses an open surface in one step is caught and one that stays behind it is left
-    alone; each vertex is tested against its nearest triangle. Call :meth:`set_vertices` to move the
+    vertex that crosses an open surface in one step is caught and one that stays behind it, or passes
+    beside its edge, is left alone; each vertex is tested against its nearest triangle. Call :meth:`set_vertices` to move the
     colliders (same triangles).
     """
 
@@ -292,6 +337,8 @@ class ShellColliders:
         # cylinder's sides) the edge of an equilateral triangle of the mean area
         typical = min(float(np.median(edges)), float(np.sqrt(4.0 / np.sqrt(3.0) * 0.5 * area2[keep].mean())))
         self.map, self.faces, parent = subdivide_large_triangles(v, f, 3.0 * typical)
+        self.open_edges = open_triangle_edges(v, f, self.map, self.faces, parent)  # (T', 3) sides on an open edge
+        self.has_open_edges = bool(self.open_edges.any())
         self.thickness = th[parent]
         self.friction = mu[parent]
         self._prev = None
@@ -314,6 +361,10 @@ class ShellColliders:
         p = self.map @ v
         self.points = p
         self.a, self.b, self.c = p[self.faces[:, 0]], p[self.faces[:, 1]], p[self.faces[:, 2]]
+        # the largest displacement of a triangle corner since the step's start (m; 0 for a static collider)
+        self.motion = 0.0 if self._prev is None else float(np.sqrt(max(
+            float(np.max(np.einsum("ij,ij->i", now - start, now - start), initial=0.0))
+            for now, start in zip((self.a, self.b, self.c), self._prev[:3]))))
         n = np.cross(self.b - self.a, self.c - self.a)
         self.normal = n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
         centroid = (self.a + self.b + self.c) / 3.0
@@ -359,7 +410,15 @@ class ShellColliders:
         upper = np.full(len(idx), np.inf)
         upper[vi[seed]] = np.linalg.norm(ps - qs, axis=1)
         ub = upper[vi[front]]
-        keep = front[lower <= ub + 1e-9 * (ub + self.radius[ti[front]])]
+        # and a contact's nearest triangle is within ``reach`` = clearance + the vertex's travel + the colliders'
+        # largest motion this step (it is nearer than the clearance on the front side, or it went through a
+        # front triangle within the step, which takes at least its distance in relative motion): farther
+        # pairs need no measuring, and a vertex whose nearest triangle is beyond its reach is no contact —
+        # one that went below an open collider's plane beside its edge, never within the clearance, was
+        # taken for having gone through and pulled back onto the edge
+        reach = clearance_max + self.motion + travel[idx]
+        tolerance = 1e-9 * (ub + self.radius[ti[front]])
+        keep = front[lower <= np.minimum(ub, reach[vi[front]]) + tolerance]
         vi, ti = vi[keep], ti[keep]
         p = x[idx[vi]]
         q, w = closest_points_barycentric(p, self.a[ti], self.b[ti], self.c[ti])
@@ -367,11 +426,13 @@ class ShellColliders:
         dist = np.linalg.norm(d, axis=1)
         nrm = self.normal[ti]
         side = _dot(d, nrm)
+        if self.has_open_edges:  # beside an open edge a vertex is never inside
+            side = np.where(beside_open_edge(w, self.open_edges[ti]), 1.0, side)
         signed = np.where(side >= 0, dist, -dist)
         clearance = sheet_thickness + self.thickness[ti]
         pen = clearance - signed
         sel = _first_minimum_per_group(dist, vi)  # the nearest (first of equals, as a stable sort gives)
-        sel = sel[pen[sel] > 0]
+        sel = sel[(pen[sel] > 0) & (dist[sel] <= reach[vi[sel]] * (1.0 + 1e-9))]
         if len(sel) == 0:
             return empty
         direction = np.where(((side[sel] > 0) & (dist[sel] > 1e-12 * clearance[sel]))[:, None],
@@ -534,7 +595,7 @@ class SelfCollision:
 
 # --- contact inside the implicit solve ------------------------------------------------------------
 
-def point_triangle_distance(p, a, b, c, with_hessian=False):
+def point_triangle_distance(p, a, b, c, with_hessian=False, open_edges=None):
     """Signed distance from points ``p`` to triangles ``(a, b, c)`` (all ``(K, 3)``), with its derivatives in ``p``.
 
     Returns ``(d (K,), n (K, 3), weights (K, 3))`` and, if asked, the exact Hessian ``∇²d (K, 3, 3)``:
@@ -544,7 +605,10 @@ def point_triangle_distance(p, a, b, c, with_hessian=False):
     it drops out), ``∇²d = s (I − r̂ r̂ᵀ − P)/|p − q|`` with ``r̂ = (p − q)/|p − q|`` and ``P = ∂q/∂p`` the
     projector onto the closest feature's affine span: ``I − N Nᵀ`` over the face interior (so there
     ``d = N·(p − a)``, ``n = N``, ``∇²d = 0``), ``t tᵀ`` on an edge of direction ``t``, ``0`` at a corner.
-    ``d`` is continuous except beside the triangle in its own plane (an open boundary), where ``s`` flips.
+    ``d`` is continuous except beside the triangle in its own plane (an open boundary), where ``s`` flips —
+    unless ``open_edges`` ``(K, 3)`` (:func:`open_triangle_edges`) flags the sides on an open edge of the
+    collider: beside those (:func:`beside_open_edge`) ``s = +1``, so a vertex below an open plane's level
+    beyond its edge is outside, at its distance from the edge (a rounded edge), not inside.
     """
     q, w = closest_points_barycentric(p, a, b, c)
     r = p - q
@@ -554,7 +618,7 @@ def point_triangle_distance(p, a, b, c, with_hessian=False):
     nonzero = w > 0
     count = nonzero.sum(axis=1)
     face = count == 3
-    side = np.where(_dot(r, N) < 0, -1.0, 1.0)
+    side = np.where((_dot(r, N) < 0) & ~beside_open_edge(w, open_edges), -1.0, 1.0)
     safe = np.where(dist > 0, dist, 1.0)
     d = np.where(face, _dot(p - a, N), side * dist)
     n = np.where((face | (dist == 0))[:, None], N, (side / safe)[:, None] * r)
@@ -708,7 +772,8 @@ class ContactPotential:
         slack = 1e-9 * (bound[ps[sel]] + c["radius"][sel])  # round-off of the bound
         keep = sel[lower <= bound[ps[sel]] + slack]
         pk = ps[keep]
-        out = point_triangle_distance(pos[pk], c["a"][keep], c["b"][keep], c["c"][keep], with_hessian)
+        out = point_triangle_distance(pos[pk], c["a"][keep], c["b"][keep], c["c"][keep], with_hessian,
+                                      open_edges=None if c["open"] is None else c["open"][keep])
         d, nrm = out[0], out[1]
         # nearest kept candidate per slot by unsigned distance (kept pairs stay grouped by slot, in order)
         best = _first_minimum_per_group(np.abs(d), pk)
@@ -944,9 +1009,12 @@ def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sh
     if len(ti) == 0:
         return None
     # keep the slots (vertices) whose nearest candidate is within reach of d̂ during the step (at the
-    # start or at the Newton start)
+    # start or at the Newton start) — by the unsigned distance: a vertex that goes through a face on its way
+    # to the guess is within half its motion of it at one end, while one that went below an open collider's
+    # plane beside its edge is as far from it as it looks (its signed distance, negative there, had it taken
+    # for a vertex deep inside, and the penalty shot a cotton sheet hanging over a plane's edge up at 15 m/s)
     d0 = np.abs(point_triangle_distance(p0, pa[ti], pb[ti], pc[ti])[0])
-    d1 = point_triangle_distance(guess[idx[vi]], col.a[ti], col.b[ti], col.c[ti])[0]
+    d1 = np.abs(point_triangle_distance(guess[idx[vi]], col.a[ti], col.b[ti], col.c[ti])[0])
     d_hat_pair = clearance * (1.0 + band_fraction) + band_floor
     slack = np.minimum(d0, d1) - d_hat_pair
     travel = travel[front]
@@ -966,7 +1034,8 @@ def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sh
     vi, ti, ps, d_hat_pair = vi[order], ti[order], ps[order], d_hat_pair[order]
     ids = idx[slot_vertices_local]
     # per slot: the start's nearest feature gives the frozen friction normal and the collider's motion
-    d_all, n_all, w_all = point_triangle_distance(x_start[idx[vi]], pa[ti], pb[ti], pc[ti])
+    open_edges = col.open_edges[ti] if col.has_open_edges else None
+    d_all, n_all, w_all = point_triangle_distance(x_start[idx[vi]], pa[ti], pb[ti], pc[ti], open_edges=open_edges)
     o2 = np.lexsort((np.abs(d_all), ps))
     f2 = o2[np.concatenate([[True], ps[o2][1:] != ps[o2][:-1]])]
     t_best, w_best = ti[f2], w_all[f2]
@@ -978,6 +1047,7 @@ def _collider_slots(col, x_start, guess, movable, masses, k_scale, motion, h, sh
     # per-slot d̂: that of its nearest pair (thickness is per triangle)
     d_hat_slot = d_hat_pair[f2]
     return dict(vertices=ids, pair_slot=ps, a=col.a[ti], b=col.b[ti], c=col.c[ti], N=col.normal[ti],
+                open=open_edges,
                 d_hat=d_hat_slot, width=onset_fraction * (d_hat_slot - (sheet_thickness + col.thickness[t_best])),
                 kappa=k_scale * masses[ids], mu=mu, x0=x_start[ids].copy(),
                 carry=carry, collider_velocity=carry / h, normal0=normal0)

@@ -116,7 +116,8 @@ def test_each_platform_zip_bundles_the_wheels_for_its_platform():
     """``make build`` writes one zip per platform; each carries scipy and trimesh for both Pythons and the
     cvxopt (CHOLMOD) wheels: 1.3.3 for Linux x64 and Windows x64, 1.3.2 for macOS (its Python 3.11 wheels
     run from macOS 11 / 10.9, its Python 3.13 ones need macOS 15 / 14 — older ones fall back to SuperLU).
-    Every bundled wheel's platform tag is the zip's platform; none is numpy."""
+    Every bundled wheel's platform tag is the zip's platform; none is numpy. Nothing else is in it but the
+    add-on's own files."""
     import os
     import re
     import zipfile
@@ -129,7 +130,12 @@ def test_each_platform_zip_bundles_the_wheels_for_its_platform():
         zips = sorted(dist.glob(f"ddg_physics-*-{platform}.zip"))
         assert zips, f"no zip for {platform} in {dist} (make build)"
         with zipfile.ZipFile(zips[-1]) as z:
-            wheels = [Path(n).name for n in z.namelist() if n.endswith(".whl")]
+            names = z.namelist()
+            wheels = [Path(n).name for n in names if n.endswith(".whl")]
+        # the add-on and its wheels only: no development environment (a .venv* folder is 450 MiB) or cache
+        assert {n.split("/")[0] for n in names} <= {"LICENSE", "README.md", "__init__.py", "blender_manifest.toml",
+                                                   "ddg_addon", "operators", "solvers", "wheels"}, platform
+        assert not any("site-packages/" in n or "__pycache__/" in n for n in names), platform
         assert not any(w.startswith("numpy-") for w in wheels)
         for w in wheels:
             platform_tag = w[:-4].split("-")[-1]

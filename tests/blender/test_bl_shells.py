@@ -318,6 +318,27 @@ def test_linearly_implicit_drape_on_a_collision_sphere(scene):
     assert last[:, 2].min() < 0.2  # the rim fell past the equator
 
 
+@pytest.mark.parametrize("integrator", ["NEWMARK", "LINEARLY_IMPLICIT"])
+def test_cloth_half_over_the_edge_of_a_collision_plane_hangs_down(scene, integrator):
+    """Blender's own Plane (2 m, open) with a Collision modifier, a 1 m sheet lying on it with half of it
+    beyond the edge: the overhang hangs down over the edge, the rest stays on the plane (the overhang stayed
+    flat in mid-air, or was thrown off, while the plane's open edge counted as a wall below its level)."""
+    scene.frame_start, scene.frame_end = 1, 10
+    bpy.ops.mesh.primitive_plane_add(size=2.0, location=(0, 0, 0))
+    bpy.context.object.modifiers.new("Collision", "COLLISION")
+    obj, v = _sheet("Tablecloth", n=11, size=1.0, z=0.01)
+    obj.location.x = 1.0  # x from 0.5 to 1.5 m: the plane ends at x = 1
+    obj.ddg_shell.integrator = integrator
+    obj.ddg_shell.substeps = 4
+    _select(obj)
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    lowest = min(_world(obj, _key(obj, fr))[:, 2].min() for fr in range(2, 11))
+    assert lowest < -0.35
+    last = _world(obj, _key(obj, 10))
+    on_plane = v[:, 0] + 1.0 < 0.95
+    assert np.abs(last[on_plane, 2]).max() < 0.03  # lying on it, within its Collision thickness
+
+
 def test_animated_collider_is_followed(scene):
     """A sphere keyframed to rise into a resting sheet (gravity off) pushes it up; it stays outside."""
     scene.frame_start, scene.frame_end = 1, 16

@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from mesh_factory import grid_disk, icosphere, inclined_plane, sheet
 from solvers.shells import MATERIAL_PRESETS, ShellMaterial
-from solvers.shells.contact import (ShellColliders, build_contact_potential, candidate_pairs,
+from solvers.shells.contact import (ShellColliders, beside_open_edge, build_contact_potential, candidate_pairs,
                                     closest_points_barycentric, contact_penalty, point_triangle_distance,
                                     subdivide_large_triangles)
 from solvers.shells.simulation import ShellInputError, ShellSimulation
@@ -210,6 +210,101 @@ def test_open_collider_leaves_vertices_behind_it_alone_and_catches_crossings():
     sim.step()
     assert sim.x[:, 2].min() >= 0.002 - 1e-9
     assert sim.v[:, 2].min() >= -1e-9  # the normal velocity into the plane is gone (inelastic)
+
+
+def test_a_vertex_passing_beside_an_open_colliders_edge_is_not_pulled_onto_it():
+    """A vertex that goes below an open plane's level beside its edge, never within its clearance, is no
+    contact (it was pulled 3 cm back onto the edge: behind the plane of its nearest triangle, it counted as
+    having gone through it); one that goes through the plane is caught, even 3 cm deep in one step."""
+    plane = ShellColliders(np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]), [[0, 1, 2], [0, 2, 3]])
+    x_prev = np.array([[1.02, 0.5, 0.001], [0.5, 0.5, 0.003], [0.5, 0.5, 0.01]])
+    x = np.array([[1.03, 0.5, -0.004], [0.5, 0.5, -0.002], [0.5, 0.5, -0.03]])
+    ids, target, normal, depth, _, _ = plane.contacts(x_prev, x, np.ones(3, bool), 0.005, 1 / 48, 0.3)
+    assert ids.tolist() == [1, 2]
+    assert np.allclose(target, [[0.5, 0.5, 0.005]] * 2, rtol=0, atol=1e-15)
+    assert np.allclose(normal, [[0, 0, 1]] * 2) and np.allclose(depth, [0.007, 0.035], rtol=1e-12)
+
+
+def test_open_edges_are_the_sides_of_one_face_after_welding_and_subdivision():
+    """``ShellColliders.open_edges``: a square of two triangles has its four outer sides open and its diagonal
+    not; a closed icosphere has none, also when every face has its own vertices (welded by position); a
+    long strip of two triangles cut into pieces with T-junctions has open sides only along its outline."""
+    square = ShellColliders(np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]), [[0, 1, 2], [0, 2, 3]])
+    assert square.open_edges.sum() == 4
+    sv, sf = icosphere(2, 0.3)
+    assert not ShellColliders(sv, sf).open_edges.any()
+    split = ShellColliders(sv[sf.ravel()], np.arange(3 * len(sf)).reshape(-1, 3))  # no shared vertices
+    assert not split.open_edges.any()
+    # a 10 m × 0.1 m strip and a small square beside it: the strip's triangles are cut into short pieces
+    strip = ShellColliders(np.array([[0.0, 0, 0], [10, 0, 0], [10, 0.1, 0], [0, 0.1, 0],
+                                     [0, 1, 0], [0.1, 1, 0], [0.1, 1.1, 0]]), [[0, 1, 2], [0, 2, 3], [4, 5, 6]])
+    assert len(strip.faces) > 10  # the two long triangles were cut
+    a, b, c = strip.a, strip.b, strip.c
+    for k, (p, q) in enumerate(((a, b), (b, c), (c, a))):
+        mid = 0.5 * (p + q)
+        on_outline = ((np.abs(mid[:, 1]) < 1e-12) | (np.abs(mid[:, 1] - 0.1) < 1e-12)
+                      | (np.abs(mid[:, 0]) < 1e-12) | (np.abs(mid[:, 0] - 10) < 1e-12))
+        strip_piece = mid[:, 1] <= 0.1 + 1e-12
+        assert np.array_equal(strip.open_edges[strip_piece, k], on_outline[strip_piece]), k
+    small = a[:, 1] > 0.5  # the lone small triangle: every side open
+    assert small.sum() == 1 and strip.open_edges[small].all()
+
+
+def test_beside_an_open_edge_the_distance_is_unsigned():
+    """Below an open triangle's plane beyond its open side the distance is positive (outside, the side rounded)
+    and continuous across the plane; beyond a closed side (shared with a neighbour) it keeps its sign; under
+    the face it is negative either way. The derivatives still match finite differences there."""
+    a, b, c = np.array([[0.0, 0, 0]]), np.array([[1.0, 0, 0]]), np.array([[0.0, 1, 0]])
+    p = np.array([[0.5, -0.2, -0.05], [0.5, -0.2, 0.05], [0.2, 0.2, -0.05], [-0.1, -0.1, -0.05]])
+    A, B, C = (np.repeat(z, len(p), 0) for z in (a, b, c))
+    first_open = np.repeat([[True, False, False]], len(p), 0)  # side a → b (y = 0) open
+    d_open = point_triangle_distance(p, A, B, C, open_edges=first_open)[0]
+    d_closed = point_triangle_distance(p, A, B, C)[0]
+    beside = np.hypot(0.2, 0.05)
+    assert d_open[0] == pytest.approx(beside) and d_open[1] == pytest.approx(beside)  # below and above alike
+    assert d_closed[0] == pytest.approx(-beside)
+    assert d_open[2] == pytest.approx(-0.05) and d_closed[2] == pytest.approx(-0.05)  # under the face
+    assert d_open[3] == pytest.approx(np.linalg.norm(p[3]))  # beside its corner a, on the open side
+    w = closest_points_barycentric(p, A, B, C)[1]
+    assert beside_open_edge(w, first_open).tolist() == [True, True, False, True]
+    d, n, _, H = point_triangle_distance(p[:1], a, b, c, with_hessian=True, open_edges=first_open[:1])
+    eps = 1e-6
+    for k in range(3):
+        e = np.zeros((1, 3))
+        e[0, k] = eps
+        dp = point_triangle_distance(p[:1] + e, a, b, c, open_edges=first_open[:1])
+        dm = point_triangle_distance(p[:1] - e, a, b, c, open_edges=first_open[:1])
+        assert (dp[0] - dm[0])[0] / (2 * eps) == pytest.approx(n[0, k], rel=1e-6)
+        assert np.allclose((dp[1] - dm[1])[0] / (2 * eps), H[0, :, k], rtol=1e-5, atol=1e-8)
+
+
+@pytest.mark.parametrize("integrator", ["NEWMARK", "LINEARLY_IMPLICIT"])
+def test_cloth_lying_half_over_an_open_planes_edge_hangs_down_over_it(integrator):
+    """A 1 m cotton sheet lying on an open plane collider (a 2 m square of two triangles, as Blender's Plane
+    with a Collision modifier) with half of it beyond the edge: the overhang swings down over the edge and
+    hangs (its lowest vertex 0.4–0.6 m below the plane within 0.4 s), the rest stays on the plane, nothing
+    is pushed off it and the sheet gains no energy. It stayed flat in mid-air beyond the edge (linearly
+    implicit: every vertex there that sank below the plane's level was taken for one that went through it)
+    or was thrown up off the plane at 15 m/s (Newmark: the contact penalty took those vertices for ones half
+    a metre inside)."""
+    plane = ShellColliders(np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]), [[0, 1, 2], [0, 2, 3]])
+    v, f = sheet(11, 1.0, z=0.003)
+    v[:, 0] += 0.5
+    v[:, 1] -= 0.5
+    sim = ShellSimulation(v, f, material=MATERIAL_PRESETS["COTTON"], colliders=plane, frame_dt=1 / 24, substeps=4,
+                          integrator=integrator, friction=0.5, collision_thickness=0.002)
+    on_plane = v[:, 0] < 0.95
+    lowest, peak_energy = [], 0.0
+    for _ in range(10):
+        sim.step()
+        lowest.append(sim.x[:, 2].min())
+        peak_energy = max(peak_energy, sim.kinetic_energy())
+    assert -0.6 <= min(lowest) <= -0.4  # (the hanging half pulls the rest a little way over the edge)
+    assert np.abs(sim.x[on_plane, 2] - 0.002).max() < 2e-3  # resting on the plane, within its contact band
+    assert sim.x[:, 0].min() > 0.45
+    potential_drop = 9.81 * sim.masses[~on_plane].sum() * 0.6  # the overhang's mass falling 0.6 m at most
+    assert peak_energy < potential_drop
+    assert sim.stats["contact_fallbacks"] <= 3
 
 
 def test_animated_collider_lifts_the_sheet():
@@ -548,19 +643,30 @@ def _contacts_measuring_every_pair(col, x_prev, x, thickness):
 
 def test_collider_contacts_prune_to_the_same_nearest_triangles():
     """``ShellColliders.contacts`` measures only the candidates whose centroid bound can beat the nearest
-    front one: the same contact vertices and contact points as measuring every candidate, for sheets
-    resting on, sinking into and moving fast past a sphere."""
+    front one and that lie within the vertex's reach (clearance + its travel + the collider's motion): the
+    same contact vertices and contact points as measuring every candidate, for sheets resting on, sinking
+    into and moving fast past a sphere, and for a sphere moving up to 6 cm into them in the step."""
     sv, sf = icosphere(2, 0.3)
     col = ShellColliders(sv, sf, thickness=0.001)
     v, f = sheet(14, 0.8, z=0.0, centre=True)
     rng = np.random.default_rng(5)
     thickness = 0.004
-    for trial in range(8):
+    for trial in range(12):
+        shift = np.zeros(3)
+        if trial >= 8:  # the sphere moves (the step's start kept for the side test): it engulfs vertices
+            shift = rng.standard_normal(3)
+            shift *= 0.06 / np.linalg.norm(shift)
+            col.set_vertices(sv)
+            col.set_vertices(sv + shift)
+            assert col.motion == pytest.approx(0.06, rel=1e-12)
         # sheet points scattered around the sphere's surface, some inside, moving up to 5 cm in the step
         dirs = rng.standard_normal((len(v), 3))
         dirs /= np.linalg.norm(dirs, axis=1)[:, None]
         x = dirs * (0.3 + rng.uniform(-0.01, 0.02, (len(v), 1)))
         x_prev = x + rng.uniform(0.0, 0.05, (len(v), 1)) * dirs * (1 if trial % 2 else 0.2)
+        if trial >= 8:  # just outside the sphere's old placement, moving up to 1 cm: the sphere comes to them
+            x_prev = dirs * (0.3 + rng.uniform(0.005, 0.02, (len(v), 1)))
+            x = x_prev + rng.uniform(-0.01, 0.01, (len(v), 1)) * dirs
         ids, target, normal, depth, vel, mu = col.contacts(x_prev, x, np.ones(len(v), bool), thickness, 1 / 48, 0.3)
         ref_ids, ref_q = _contacts_measuring_every_pair(col, x_prev, x, thickness)
         assert len(ids) > 10
