@@ -11,8 +11,10 @@ makes the contact inelastic in the normal direction.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from ..shells.contact import beside_open_edge, closest_points_barycentric, first_minimum_per_group, open_triangle_edges
 from .frames import dot
 from .model import scatter_vectors
 from .topology import RodTopology
@@ -142,9 +144,11 @@ class MeshColliders:
 
     ``vertices`` ``(V, 3)`` m and ``triangles`` ``(T, 3)`` of all colliders in
     one soup, ``thickness`` (m, scalar or per triangle ``(T,)``) added to the
-    rod radius (Blender's outer thickness). Rod vertices closer than ``radius + thickness`` to a triangle
-    are moved out along the triangle's normal side: frictionless, inelastic
-    once the step's velocity update has run.
+    rod radius (Blender's outer thickness). A rod vertex closer than ``radius + thickness`` to its nearest
+    triangle, or behind it (inside), is moved out along that triangle's normal side: frictionless, inelastic
+    once the step's velocity update has run. Beside an open edge of the soup (a side of one face only, as
+    a Plane's border) a vertex is never inside: the edge is rounded
+    (:func:`solvers.shells.contact.beside_open_edge`).
     """
 
     def __init__(self, vertices, triangles, thickness: float = 0.0):
@@ -160,6 +164,9 @@ class MeshColliders:
         self.triangles = t[keep]
         self.n_vertices = len(v)
         self.thickness = np.broadcast_to(np.asarray(thickness, float), (len(t),))[keep].copy()  # (T,) m
+        kept = self.triangles
+        self.open_edges = open_triangle_edges(v, kept, sp.identity(len(v), format="csr"), kept, np.arange(len(kept)))
+        self.has_open_edges = bool(self.open_edges.any())
         self.update(v)
 
     def update(self, vertices):
@@ -192,26 +199,25 @@ class MeshColliders:
         vi = np.repeat(np.arange(len(idx)), counts)
         ti = np.fromiter((k for l in lists for k in l), np.int64, int(counts.sum()))
         p = x[idx[vi]]
-        q = closest_points_on_triangles(p, self.a[ti], self.b[ti], self.c[ti])
+        q, w = closest_points_barycentric(p, self.a[ti], self.b[ti], self.c[ti])
         d = p - q
         dist = np.linalg.norm(d, axis=1)
-        side = dot(d, self.normal[ti])
-        # behind a face (crossed it this step) counts as penetration on the front side
-        signed = np.where(side >= 0, dist, -dist)
-        clearance = radius[vi] + self.thickness[ti]  # per candidate pair
+        # per vertex its nearest triangle (the first of equals): behind it (it crossed a face this step) is
+        # inside, pushed out on the front side. Every candidate used to count: a vertex 10 cm beside a
+        # cube's face, being below its top face's plane, was taken for one 0.5 m inside and moved onto it
+        sel = first_minimum_per_group(dist, vi)
+        hv, ts, hd, hdist = vi[sel], ti[sel], d[sel], dist[sel]
+        side = dot(hd, self.normal[ts])
+        if self.has_open_edges:  # beside an open edge: never inside
+            side = np.where(beside_open_edge(w[sel], self.open_edges[ts]), np.abs(side), side)
+        signed = np.where(side >= 0, hdist, -hdist)
+        clearance = radius[hv] + self.thickness[ts]
         pen = clearance - signed
         hit = pen > 0
         if not hit.any():
             return x, 0, 0.0
-        # per vertex keep the deepest triangle; push along its normal side
-        order = np.lexsort((-pen[hit], vi[hit]))
-        sel = np.flatnonzero(hit)[order]
-        hv = vi[sel]
-        first = np.concatenate([[True], hv[1:] != hv[:-1]])
-        sel, hv = sel[first], hv[first]
-        hd, hs = d[sel], side[sel]
-        hdist = np.linalg.norm(hd, axis=1)
-        direction = np.where(((hs > 0) & (hdist > 1e-12))[:, None], hd / np.maximum(hdist, 1e-300)[:, None],
-                             self.normal[ti[sel]])
-        x[idx[hv]] = q[sel] + clearance[sel][:, None] * direction
+        hv, ts, hd, hdist, side, clearance = hv[hit], ts[hit], hd[hit], hdist[hit], side[hit], clearance[hit]
+        direction = np.where(((side > 0) & (hdist > 1e-12))[:, None], hd / np.maximum(hdist, 1e-300)[:, None],
+                             self.normal[ts])
+        x[idx[hv]] = q[sel][hit] + clearance[:, None] * direction
         return x, int(len(hv)), float(pen[hit].max())

@@ -47,6 +47,9 @@ from .forces import scatter_vectors
 
 __all__ = [
     "closest_points_barycentric",
+    "beside_open_edge",
+    "open_triangle_edges",
+    "first_minimum_per_group",
     "point_triangle_distance",
     "ContactPotential",
     "build_contact_potential",
@@ -242,6 +245,9 @@ def _first_minimum_per_group(values: np.ndarray, groups: np.ndarray) -> np.ndarr
     run = np.cumsum(np.concatenate([[False], groups[1:] != groups[:-1]]))  # run number of each entry
     hit = np.flatnonzero(values == lowest[run])
     return hit[np.concatenate([[True], run[hit][1:] != run[hit][:-1]])]
+
+
+first_minimum_per_group = _first_minimum_per_group  # (public name, for the rods' colliders)
 
 
 def candidate_pairs(tree: cKDTree, points, bound):

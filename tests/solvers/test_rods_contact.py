@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import trimesh
 
 from solvers.rods import MeshColliders, RodModel, RodSimulation, RodTopology
 from solvers.rods.contact import contact_candidates, segment_closest_points
@@ -85,6 +86,44 @@ def test_rope_lands_on_a_collider_mesh():
     assert sim.x[:, 2].min() > 0.004 - 1e-9  # on the ground, radius above it
     assert np.abs(sim.x[:, 2] - 0.004).max() < 1e-3 and np.abs(sim.v).max() < 0.05  # resting
     assert sim.last_strain < 1e-8
+
+
+def test_collider_contacts_use_each_vertexs_nearest_triangle():
+    """A rod vertex is pushed out of a collider only by its nearest triangle: beside a cube's face, or above
+    it, it is left alone (it was below the plane of the cube's top or beside one of its other faces, and each
+    such face counted: it was moved onto the cube half a metre away); within the radius, or inside, it goes
+    to the radius on the nearest face's side."""
+    box = trimesh.creation.box((1.0, 1.0, 1.0))
+    col = MeshColliders(box.vertices, box.faces)
+    assert not col.has_open_edges
+    x = np.array([[0.6, 0, 0], [0.52, 0.1, 0.2], [0, 0, 0.6], [1.2, 0, 0.55], [0.505, 0.1, 0.1], [0.45, 0.1, 0.1]])
+    y, contacts, deepest = col.resolve(x, np.ones(len(x), bool), np.full(len(x), 0.01))
+    assert np.array_equal(y[:4], x[:4])
+    assert np.allclose(y[4:], [[0.51, 0.1, 0.1]] * 2, rtol=0, atol=1e-12)
+    assert contacts == 2 and deepest == pytest.approx(0.06)
+
+
+def test_a_rope_lying_over_the_edge_of_a_box_or_a_plane_hangs_down():
+    """A rope lying on a box (closed) or on an open plane, half of it beyond the edge: the overhang hangs
+    down over the edge; nothing goes inside the box. (On the box the rope was thrown about — every face it
+    was below the plane of pushed it; beyond the plane's edge it stayed at the plane's level.)"""
+    box = trimesh.creation.box((1.0, 1.0, 1.0))
+    box.apply_translation([0, 0, -0.5])  # top face at z = 0
+    plane = (np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]], float), [[0, 1, 2], [0, 2, 3]])
+    for (vertices, faces), closed in (((box.vertices, box.faces), True), (plane, False)):
+        n = 21
+        rest = np.c_[np.linspace(0.0, 1.0, n), np.zeros(n), np.full(n, 0.006)]  # x = 0.5: the edge
+        model = RodModel(RodTopology.from_counts([n]), rest, bending_stiffness=1e-4, twist_stiffness=1e-4,
+                         linear_density=0.05, naturally_straight=True)
+        sim = RodSimulation(model, gravity=(0, 0, -9.81), dt=1 / 480, colliders=MeshColliders(vertices, faces),
+                            collider_radius=0.005, drag=0.05)
+        for _ in range(240):
+            sim.advance()
+        assert sim.x[:, 2].min() < -0.3  # the overhang hangs
+        assert np.all(sim.x[:, 0] > -0.1) and np.all(np.abs(sim.x[:, 1]) < 0.05)  # not thrown about
+        if closed:
+            inside = (np.abs(sim.x[:, 0]) < 0.5 - 1e-3) & (np.abs(sim.x[:, 1]) < 0.5) & (sim.x[:, 2] < -1e-3)
+            assert not inside.any()
 
 
 def test_an_animated_collider_lifts_a_rope():
