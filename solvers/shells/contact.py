@@ -224,16 +224,23 @@ def open_triangle_edges(vertices, faces, subdivision, sub_faces, parent, weld=1e
     keys = sides[..., 0] * (len(v) + 1) + sides[..., 1]
     _, inverse, counts = np.unique(keys.ravel(), return_inverse=True, return_counts=True)
     open_parent = (counts[inverse] == 1).reshape(-1, 3) & (sides[..., 0] != sides[..., 1])
-    # a side of a piece lies on its parent's side opposite corner m when both its ends weigh 0 on corner m
+    sub_faces = np.asarray(sub_faces, np.int64)
+    parent = np.asarray(parent, np.int64)
     corners = f[parent]  # (T', 3) the parent's input vertices
-    W = sp.csr_matrix(subdivision)
-    weights = np.asarray(W[np.repeat(sub_faces, 3, axis=1).ravel(), np.tile(corners, (1, 3)).ravel()]).reshape(-1, 3, 3)
-    zero = weights == 0.0  # [piece corner i, parent corner m]
     out = np.zeros(sub_faces.shape, bool)
-    for k in range(3):
-        both = zero[:, k, :] & zero[:, (k + 1) % 3, :]  # (T', 3): the parent corners both ends avoid
-        for m in range(3):
-            out[:, k] |= both[:, m] & open_parent[parent, (m + 1) % 3]
+    whole = np.all(sub_faces == corners, axis=1)  # triangles the subdivision left as they were
+    out[whole] = open_parent[parent[whole]]
+    pieces = np.flatnonzero(~whole)
+    if len(pieces):
+        # a side of a piece lies on its parent's side opposite corner m when both its ends weigh 0 on corner m
+        W = sp.csr_matrix(subdivision)
+        rows = np.repeat(sub_faces[pieces], 3, axis=1).ravel()
+        weights = np.asarray(W[rows, np.tile(corners[pieces], (1, 3)).ravel()]).reshape(-1, 3, 3)
+        zero = weights == 0.0  # [piece corner i, parent corner m]
+        for k in range(3):
+            both = zero[:, k, :] & zero[:, (k + 1) % 3, :]  # the parent corners both ends of side k avoid
+            for m in range(3):
+                out[pieces, k] |= both[:, m] & open_parent[parent[pieces], (m + 1) % 3]
     return out
 
 
