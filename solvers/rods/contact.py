@@ -208,6 +208,7 @@ class MeshColliders:
         sel = first_minimum_per_group(dist, vi)
         hv, ts, hd, hdist = vi[sel], ti[sel], d[sel], dist[sel]
         side = dot(hd, self.normal[ts])
+        side = np.where(np.abs(side) <= 1e-9 * hdist, 0.0, side)  # in a face's plane beside it: in front
         if self.has_open_edges:  # beside an open edge: never inside
             side = np.where(beside_open_edge(w[sel], self.open_edges[ts]), np.abs(side), side)
         signed = np.where(side >= 0, hdist, -hdist)
@@ -217,7 +218,7 @@ class MeshColliders:
         if not hit.any():
             return x, 0, 0.0
         hv, ts, hd, hdist, side, clearance = hv[hit], ts[hit], hd[hit], hdist[hit], side[hit], clearance[hit]
-        direction = np.where(((side > 0) & (hdist > 1e-12))[:, None], hd / np.maximum(hdist, 1e-300)[:, None],
+        direction = np.where(((side >= 0) & (hdist > 1e-12))[:, None], hd / np.maximum(hdist, 1e-300)[:, None],
                              self.normal[ts])
         x[idx[hv]] = q[sel][hit] + clearance[:, None] * direction
         return x, int(len(hv)), float(pen[hit].max())

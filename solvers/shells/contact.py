@@ -438,7 +438,10 @@ class ShellColliders:
         d = p - q
         dist = np.linalg.norm(d, axis=1)
         nrm = self.normal[ti]
+        # in the plane of a triangle beside it (a sheet's grid line right above a box's edge) is in front of it:
+        # the round-off sign of d·n there had such a vertex, 10 cm above the edge, taken as one inside
         side = _dot(d, nrm)
+        side = np.where(np.abs(side) <= 1e-9 * dist, 0.0, side)
         if self.has_open_edges:  # beside an open edge a vertex is never inside
             side = np.where(beside_open_edge(w, self.open_edges[ti]), 1.0, side)
         signed = np.where(side >= 0, dist, -dist)
@@ -448,7 +451,7 @@ class ShellColliders:
         sel = sel[(pen[sel] > 0) & (dist[sel] <= reach[vi[sel]] * (1.0 + 1e-9))]
         if len(sel) == 0:
             return empty
-        direction = np.where(((side[sel] > 0) & (dist[sel] > 1e-12 * clearance[sel]))[:, None],
+        direction = np.where(((side[sel] >= 0) & (dist[sel] > 1e-12 * clearance[sel]))[:, None],
                              d[sel] / np.maximum(dist[sel], 1e-300)[:, None], nrm[sel])
         target = q[sel] + clearance[sel][:, None] * direction
         # collider velocity at the contact point
@@ -631,7 +634,7 @@ def point_triangle_distance(p, a, b, c, with_hessian=False, open_edges=None):
     nonzero = w > 0
     count = nonzero.sum(axis=1)
     face = count == 3
-    side = np.where((_dot(r, N) < 0) & ~beside_open_edge(w, open_edges), -1.0, 1.0)
+    side = np.where((_dot(r, N) < -1e-9 * dist) & ~beside_open_edge(w, open_edges), -1.0, 1.0)  # (in its plane: +1)
     safe = np.where(dist > 0, dist, 1.0)
     d = np.where(face, _dot(p - a, N), side * dist)
     n = np.where((face | (dist == 0))[:, None], N, (side / safe)[:, None] * r)

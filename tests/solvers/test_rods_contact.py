@@ -101,6 +101,10 @@ def test_collider_contacts_use_each_vertexs_nearest_triangle():
     assert np.array_equal(y[:4], x[:4])
     assert np.allclose(y[4:], [[0.51, 0.1, 0.1]] * 2, rtol=0, atol=1e-12)
     assert contacts == 2 and deepest == pytest.approx(0.06)
+    # right above the edge (in the side face's plane, where d·n is round-off): up over the rounded edge
+    above = np.array([[-0.5, 0.1 * k, 0.505] for k in range(-4, 5)])
+    y, contacts, _ = col.resolve(above, np.ones(len(above), bool), np.full(len(above), 0.01))
+    assert contacts == len(above) and np.allclose(y, above + [0, 0, 0.005], rtol=0, atol=1e-12)
 
 
 def test_a_rope_lying_over_the_edge_of_a_box_or_a_plane_hangs_down():

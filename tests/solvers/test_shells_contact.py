@@ -278,6 +278,22 @@ def test_beside_an_open_edge_the_distance_is_unsigned():
         assert np.allclose((dp[1] - dm[1])[0] / (2 * eps), H[0, :, k], rtol=1e-5, atol=1e-8)
 
 
+def test_a_vertex_in_a_faces_plane_beside_it_is_in_front():
+    """A vertex right above a box's edge lies in its side face's plane, where d·n is round-off: 1 cm above the
+    edge (within the 2.5 cm clearance) it goes up to the clearance over the rounded edge, 10 cm above it is
+    no contact. (It was pulled 2.5 cm sideways, or from 10 cm above down onto the box's side, by whichever
+    sign the round-off gave.)"""
+    import trimesh
+
+    box = trimesh.creation.box((0.6, 0.6, 0.6))
+    col = ShellColliders(box.vertices, box.faces, thickness=0.02)
+    x = np.array([[-0.3, 0.05 * k, 0.31] for k in range(-3, 4)] + [[-0.3, 0.05 * k, 0.4] for k in range(-3, 4)])
+    ids, target, normal, depth, _, _ = col.contacts(x, x, np.ones(len(x), bool), 0.005, 1 / 48, 0.3)
+    assert ids.tolist() == list(range(7))
+    assert np.allclose(normal, [0, 0, 1], rtol=0, atol=1e-12)
+    assert np.allclose(target, x[:7] + [0, 0, 0.015], rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("integrator", ["NEWMARK", "LINEARLY_IMPLICIT"])
 def test_cloth_lying_half_over_an_open_planes_edge_hangs_down_over_it(integrator):
     """A 1 m cotton sheet lying on an open plane collider (a 2 m square of two triangles, as Blender's Plane
