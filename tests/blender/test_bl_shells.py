@@ -339,6 +339,30 @@ def test_cloth_half_over_the_edge_of_a_collision_plane_hangs_down(scene, integra
     assert np.abs(last[on_plane, 2]).max() < 0.03  # lying on it, within its Collision thickness
 
 
+@pytest.mark.parametrize("integrator", ["NEWMARK", "LINEARLY_IMPLICIT"])
+def test_tablecloth_on_a_collision_cube_hangs_on_every_side(scene, integrator):
+    """Blender's Cube (0.6 m) with a Collision modifier and a 1.2 m sheet dropped on it, grid lines right above
+    the cube's edges: the cloth hangs down on all four sides, nothing goes into the cube, nothing flies
+    up (a vertex right above an edge, in the side face's plane, was pulled onto the cube's side)."""
+    scene.frame_start, scene.frame_end = 1, 16
+    bpy.ops.mesh.primitive_cube_add(size=0.6, location=(0, 0, -0.3))
+    bpy.context.object.modifiers.new("Collision", "COLLISION")
+    obj, v = _sheet("Tablecloth", n=25, size=1.2, z=0.05, quads=False)
+    obj.ddg_shell.integrator = integrator
+    obj.ddg_shell.substeps = 4
+    _select(obj)
+    assert bpy.ops.object.ddg_shell_bake() == {"FINISHED"}
+    keys = [_world(obj, _key(obj, fr)) for fr in range(1, 17)]
+    assert max(k[:, 2].max() for k in keys) < 0.05 + 1e-6  # nothing thrown up
+    last = keys[-1]
+    for axis in (0, 1):
+        for sign in (-1, 1):
+            skirt = sign * v[:, axis] > 0.45  # the sheet's outer band on that side
+            assert np.median(last[skirt, 2]) < -0.1 and last[skirt, 2].max() < 0.0, (axis, sign)  # (corners fold out)
+    inside = np.all(np.abs(last[:, :2]) < 0.3 - 1e-3, axis=1) & (last[:, 2] < -1e-3) & (last[:, 2] > -0.6)
+    assert not inside.any()
+
+
 def test_animated_collider_is_followed(scene):
     """A sphere keyframed to rise into a resting sheet (gravity off) pushes it up; it stays outside."""
     scene.frame_start, scene.frame_end = 1, 16
