@@ -110,33 +110,9 @@ def resolve_contacts(topo: RodTopology, x, inverse_mass, radius_per_edge, pairs,
 
 def closest_points_on_triangles(p, a, b, c):
     """Closest points ``(K, 3)`` on triangles ``(a, b, c)`` to points ``p`` (all ``(K, 3)``), by Voronoi regions
-    (Ericson, *Real-Time Collision Detection* §5.1.5), all pairs at once."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = dot(ab, ap), dot(ac, ap)
-    bp = p - b
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    cp = p - c
-    d5, d6 = dot(ab, cp), dot(ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    denom = va + vb + vc
-    inv = 1.0 / np.where(np.abs(denom) > 1e-300, denom, 1.0)
-    v_face, w_face = vb * inv, vc * inv
-    out = a + v_face[:, None] * ab + w_face[:, None] * ac  # interior
-    # edges (checked before vertices; vertex regions override below)
-    def seg(cond, q0, q1, t):
-        nonlocal out
-        out = np.where(cond[:, None], q0 + np.clip(t, 0.0, 1.0)[:, None] * (q1 - q0), out)
-
-    safe = lambda x: np.where(np.abs(x) > 1e-300, x, 1.0)  # noqa: E731
-    seg((vc <= 0) & (d1 >= 0) & (d3 <= 0), a, b, d1 / safe(d1 - d3))
-    seg((vb <= 0) & (d2 >= 0) & (d6 <= 0), a, c, d2 / safe(d2 - d6))
-    seg((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), b, c, (d4 - d3) / safe((d4 - d3) + (d5 - d6)))
-    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
-    return out
+    (Ericson, *Real-Time Collision Detection* §5.1.5), all pairs at once: the points of
+    :func:`solvers.shells.contact.closest_points_barycentric`."""
+    return closest_points_barycentric(p, a, b, c)[0]
 
 
 class MeshColliders:

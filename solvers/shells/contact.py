@@ -305,8 +305,8 @@ class ShellColliders:
     A sheet vertex is in contact with a triangle when it is nearer than the clearance (sheet + collider
     thickness) on the side it came from (the side of the triangle's plane at the step's start), so a
     vertex that crosses an open surface in one step is caught and one that stays behind it, or passes
-    beside its edge, is left alone; each vertex is tested against its nearest triangle. Call :meth:`set_vertices` to move the
-    colliders (same triangles).
+    beside its edge, is left alone; each vertex is tested against its nearest triangle. Call
+    :meth:`set_vertices` to move the colliders (same triangles).
     """
 
     def __init__(self, vertices, faces, thickness=0.0, friction=None):
