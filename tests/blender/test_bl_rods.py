@@ -234,6 +234,28 @@ def test_rope_lands_on_a_collision_object(scene):
     assert z.max() < 0.02  # it fell 0.1 m and lies on the plane
 
 
+def test_rope_dropped_over_the_edge_of_a_collision_cube_hangs_down_beside_it(scene):
+    """A rope dropped across the edge of Blender's Cube (0.6 m, Collision): the part over the cube lies on it,
+    the rest hangs down beside it, nothing goes into the cube, nothing is moved far (every face whose plane a
+    vertex was behind used to push it: vertices beside the cube were moved onto its other faces)."""
+    scene.frame_start, scene.frame_end = 1, 24
+    bpy.ops.mesh.primitive_cube_add(size=0.6, location=(0, 0, -0.3))  # top face at z = 0
+    bpy.context.object.modifiers.new("Collision", "COLLISION")
+    n = 21
+    rope = _poly_curve("Rope", np.c_[np.linspace(0.0, 0.8, n), np.zeros(n), np.full(n, 0.05)])  # the edge at 0.3
+    s = rope.ddg_rod
+    s.vertex_count = n
+    s.clamp_start = False
+    assert bpy.ops.object.ddg_rod_bake() == {"FINISHED"}
+    for frame in range(2, 25):
+        p = _key_points(rope, frame)
+        inside = np.all(np.abs(p[:, :2]) < 0.3 - 1e-3, axis=1) & (p[:, 2] < -1e-3) & (p[:, 2] > -0.6)
+        assert not inside.any(), frame
+        assert np.abs(p[:, 1]).max() < 0.05 and p[:, 0].min() > -0.1 and p[:, 2].max() < 0.06, frame
+    last = _key_points(rope, 24)
+    assert last[:, 2].min() < -0.2  # the overhang hangs beside the cube
+
+
 def test_start_and_end_clamps_twist_on_their_own_schedules(scene):
     """twist_turns_start turns the start clamp, twist_turns the end clamp (both keyframable); uniform twist between."""
     scene.frame_start, scene.frame_end = 1, 10
