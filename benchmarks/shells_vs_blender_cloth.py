@@ -32,7 +32,7 @@ cotton defaults, the scene's gravity) with *Integrator › Linearly Implicit*,
 the add-on's fast cloth mode (one sparse Cholesky per substep; the operator's
 default, energy-conserving Newmark is timed with ``--integrator NEWMARK`` —
 on stiff cotton its Newton solve fails at almost every substep, which the
-linearly implicit step then redoes: 32–34 ms per frame on the 1,600-vertex flag
+linearly implicit step then redoes: 31–34 ms per frame on the 1,600-vertex flag
 against 21 ms, where the Newton retries cost 0.56 s), with the operator's
 *Adaptive Substeps* (on by default: a substep whose linear step left more than 5 %
 of the edges beyond the strain limit is taken again as two halves, up to twice;

@@ -317,7 +317,10 @@ def _collision_meshes(context, exclude):
         objs.append(o)
     if not tris:
         return None, []
-    return MeshColliders(np.vstack(verts), np.vstack(tris), np.concatenate(thick)), objs
+    try:
+        return MeshColliders(np.vstack(verts), np.vstack(tris), np.concatenate(thick)), objs
+    except ValueError as exc:
+        raise BakeError(f"collision objects: {exc}") from None
 
 
 def _is_animated(obj):

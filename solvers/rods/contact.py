@@ -11,7 +11,6 @@ makes the contact inelastic in the normal direction.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from ..shells.contact import beside_open_edge, closest_points_barycentric, first_minimum_per_group, open_triangle_edges
@@ -137,11 +136,12 @@ class MeshColliders:
         a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
         area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
         keep = area2 > 1e-20 * max(float(area2.max(initial=0.0)), 1e-300)
+        if not keep.any():
+            raise ValueError("every collider triangle has zero area")
         self.triangles = t[keep]
         self.n_vertices = len(v)
         self.thickness = np.broadcast_to(np.asarray(thickness, float), (len(t),))[keep].copy()  # (T,) m
-        kept = self.triangles
-        self.open_edges = open_triangle_edges(v, kept, sp.identity(len(v), format="csr"), kept, np.arange(len(kept)))
+        self.open_edges = open_triangle_edges(v, self.triangles)  # (T, 3) sides on an open edge
         self.has_open_edges = bool(self.open_edges.any())
         self.update(v)
 

@@ -209,13 +209,16 @@ def beside_open_edge(weights: np.ndarray, open_edges: np.ndarray | None) -> np.n
     return on_edge | at_corner
 
 
-def open_triangle_edges(vertices, faces, subdivision, sub_faces, parent, weld=1e-9) -> np.ndarray:
+def open_triangle_edges(vertices, faces, subdivision=None, sub_faces=None, parent=None, weld=1e-9) -> np.ndarray:
     """``(T', 3)`` bool: side ``k`` (corner ``k`` to ``k + 1``) of each triangle of ``sub_faces`` lies on an open
     edge of the mesh ``(vertices, faces)`` — an edge of one face only, vertices welded within ``weld`` of
     the bounding box (a mesh split at its UV seams is still closed) — which ``subdivision`` (the map of
-    :func:`subdivide_large_triangles`, its T-junctions included) and ``parent`` relate it to."""
+    :func:`subdivide_large_triangles`, its T-junctions included) and ``parent`` relate it to; without them,
+    of ``faces`` themselves."""
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
+    if sub_faces is None:
+        sub_faces, parent = f, np.arange(len(f))
     scale = max(float(np.ptp(v, axis=0).max()), 1e-300) * weld
     _, welded = np.unique(np.round(v / scale), axis=0, return_inverse=True)
     welded = welded.ravel()
@@ -634,7 +637,10 @@ def point_triangle_distance(p, a, b, c, with_hessian=False, open_edges=None):
     nonzero = w > 0
     count = nonzero.sum(axis=1)
     face = count == 3
-    side = np.where((_dot(r, N) < -1e-9 * dist) & ~beside_open_edge(w, open_edges), -1.0, 1.0)  # (in its plane: +1)
+    behind = _dot(r, N) < -1e-9 * dist  # (in its plane: in front)
+    if open_edges is not None:
+        behind &= ~beside_open_edge(w, open_edges)
+    side = np.where(behind, -1.0, 1.0)
     safe = np.where(dist > 0, dist, 1.0)
     d = np.where(face, _dot(p - a, N), side * dist)
     n = np.where((face | (dist == 0))[:, None], N, (side / safe)[:, None] * r)

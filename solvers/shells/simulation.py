@@ -20,8 +20,8 @@ Per inner step of length ``h = frame_dt / substeps`` (state ``x, v, a`` at time 
    from equilibrium (the elastic part of ``a_0``, ``−M⁻¹∇E(x_0)`` — gravity and wind do not count —, would
    move a vertex by more than a tenth of the mean edge in the predictor, e.g. a flat start with a curved
    rest shape: Newmark's predictor is then folded over and Newton does not converge). Backward Euler
-   leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps that follow. **Fallback.** A step without contact whose Newton solve stops unconverged with a residual
-   displacement ``max|G_i|/m_i`` above ``1e-5 L`` (stiff cotton in motion, whose nearly inextensible
+   leaves ``a = M⁻¹ f(x)`` consistent for the Newmark steps that follow. **Fallback.** A step without
+   contact whose Newton solve stops unconverged with a residual displacement ``max|G_i|/m_i`` above ``1e-5 L`` (stiff cotton in motion, whose nearly inextensible
    membrane buckles into wrinkles the inexact Newton iteration creeps towards: on the benchmark's 40 × 40
    flag in wind 45 of 46 Newmark steps) is redone by the linearly implicit backward Euler step of
    :mod:`.linear_implicit` (``step_fallback='LINEARLY_IMPLICIT'``, the default: one factorisation, always

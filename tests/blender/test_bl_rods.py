@@ -140,6 +140,20 @@ def test_bad_input_reports_and_changes_nothing(scene):
     assert not bpy.ops.object.ddg_rod_bake.poll()
 
 
+def test_a_degenerate_collision_object_is_reported_and_changes_nothing(scene):
+    """A Collision object whose faces all have zero area (a Plane scaled flat to a line) stops the bake before
+    anything is written, with a message naming the collision objects."""
+    bpy.ops.mesh.primitive_plane_add(size=2.0, location=(0, 0, 0))
+    line = bpy.context.object
+    line.scale = (1.0, 0.0, 1.0)
+    line.modifiers.new("Collision", "COLLISION")
+    rope = _poly_curve("Rope", np.c_[np.linspace(-0.4, 0.4, 8), np.zeros(8), np.full(8, 0.1)])
+    before = set(bpy.data.objects.keys())
+    with pytest.raises(RuntimeError, match="collision objects: every collider triangle has zero area"):
+        bpy.ops.object.ddg_rod_bake()
+    assert set(bpy.data.objects.keys()) == before and rope.data.shape_keys is None
+
+
 def test_bake_all_and_clear(scene):
     scene.frame_start, scene.frame_end = 1, 3
     obj = _poly_curve("Hair", [(0, 0, 0), (0.2, 0, 0.1), (0.4, 0, 0.1)])
